@@ -1,0 +1,47 @@
+# idol-lightning: every command a user needs. The first target run creates .venv.
+SHELL := /bin/bash
+VENV ?= .venv
+PY := $(VENV)/bin/python
+PRESET ?= mini
+SEED ?= 0
+DATA ?= data/sim-$(PRESET)-seed$(SEED)
+ARGS ?=
+
+.PHONY: install train test test-all data validate realism sweep clean help
+
+help:  ## list the targets
+	@grep -E '^[a-z0-9_-]+:.*##' $(MAKEFILE_LIST) | sed 's/:.*##/\t/'
+
+$(VENV)/.installed: pyproject.toml
+	python3 -m venv $(VENV)
+	$(VENV)/bin/pip install --quiet --upgrade pip
+	$(VENV)/bin/pip install --quiet torch==2.13.0   # the CPU wheel on disk; never a CUDA build
+	$(VENV)/bin/pip install --quiet -e '.[test,sweep]'
+	touch $@
+
+install: $(VENV)/.installed  ## create .venv and install the project (torch CPU first)
+
+train: install  ## main job: simulate PRESET if absent, train OrientNet, test it, print the numbers
+	WANDB_MODE=offline $(PY) train.py data.simulate.preset=$(PRESET) data.simulate.seed=$(SEED) $(ARGS)
+
+test: install  ## the default test suite (under 10 minutes on 2 cores)
+	WANDB_MODE=disabled $(PY) -m pytest -q
+
+test-all: install  ## every test, the slow ones included
+	WANDB_MODE=disabled $(PY) -m pytest -q -m ""
+
+data: install  ## simulate PRESET into DATA
+	$(VENV)/bin/idol-data simulate --preset $(PRESET) --seed $(SEED) --out $(DATA)
+
+validate: install  ## validate the dataset root DATA
+	$(VENV)/bin/idol-data validate $(DATA)
+
+realism: install  ## regenerate the simulator realism figures of the README (docs/figures)
+	@test -d $(DATA) || $(VENV)/bin/idol-data simulate --preset $(PRESET) --seed $(SEED) --out $(DATA)
+	$(VENV)/bin/idol-data realism --root $(DATA) --out docs/figures
+
+sweep: install  ## a named multirun sweep from sweeps/, e.g. make sweep SWEEP=orientnet_lr
+	WANDB_MODE=offline $(PY) train.py -m --config-dir sweeps +sweep=$(SWEEP) $(ARGS)
+
+clean:  ## remove run outputs (keeps data and .venv)
+	rm -rf outputs multirun

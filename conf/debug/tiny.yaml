@@ -1,0 +1,10 @@
+# The tiny simulator preset, two short epochs and CSV logging: a real run in well under a minute.
+# @package _global_
+defaults:
+  - override /logger: csv
+data:
+  simulate:
+    preset: tiny
+  batch_size: 16
+trainer:
+  max_epochs: 2

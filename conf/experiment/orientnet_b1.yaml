@@ -1,0 +1,10 @@
+# OrientNet on (simulated) building 1: fit on train/, test on known subjects.
+#   python train.py +experiment=orientnet_b1
+# @package _global_
+defaults:
+  - override /building: b1
+  - override /subjects: known
+task_name: orientnet_b1
+tags: [orientnet, building1]
+trainer:
+  max_epochs: 20

@@ -1,0 +1,4 @@
+# W&B (offline) and CSV together.
+defaults:
+  - wandb
+  - csv

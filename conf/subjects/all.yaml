@@ -1,0 +1,3 @@
+# Test on both known and unknown subjects.
+# @package data
+test_splits: [known, unknown]

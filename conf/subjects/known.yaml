@@ -1,0 +1,3 @@
+# Test on subjects seen in training (the known/ folder).
+# @package data
+test_splits: [known]

@@ -1,0 +1,1 @@
+"""Baselines the paper compares against (DESIGN §4)."""

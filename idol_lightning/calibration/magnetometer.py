@@ -1,0 +1,136 @@
+"""Magnetometer hard- and soft-iron calibration by an ellipsoid fit (DESIGN §3).
+
+Model: a raw reading is ``m_raw = S·B + o`` with ``B`` the field in the device frame (constant
+magnitude while the device only rotates), ``o`` the hard-iron offset and ``S`` the soft-iron
+distortion, so the raw samples lie on an ellipsoid ``(m − o)ᵀ M (m − o) = 1``. The calibration
+is the symmetric square root ``W = M^{1/2}``; ``m_cal = W (m_raw − o)`` lies on the unit sphere
+(the field direction; the symmetric choice recovers ``B / |B|`` exactly when ``S`` is symmetric,
+otherwise up to a fixed rotation). ``field_strength_uT = det(W)^{-1/3}`` is the radius of the
+sphere of the ellipsoid's volume, so ``field_strength_uT · m_cal`` is in µT.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Iterable, Sequence
+
+import numpy as np
+import torch
+
+from idol_lightning.data.trajectory import Trajectory
+
+# Least squares needs 9 samples in general position; a useful fit needs many more.
+MIN_SAMPLES = 50
+# Smallest / largest eigenvalue of the samples' covariance below which they are treated as
+# lying in a plane (e.g. rotation about one axis only), where the ellipsoid is not determined.
+MIN_EIGEN_RATIO = 0.02
+# At most this many samples (evenly strided) enter a fit over whole trajectories.
+MAX_FIT_SAMPLES = 200_000
+
+
+@dataclass(frozen=True)
+class MagCalibration:
+    """``m_cal = matrix @ (m_raw − offset)``: raw µT → unit sphere (device frame)."""
+
+    offset: np.ndarray  # (3,) µT, hard-iron offset
+    matrix: np.ndarray  # (3, 3) symmetric positive definite, 1/µT
+    field_strength_uT: float  # radius scale of the fitted ellipsoid, µT
+
+    def apply(self, m):
+        """Calibrate raw readings ``(..., 3)`` µT (numpy or torch; the result has the input's type)."""
+        if isinstance(m, torch.Tensor):
+            offset = torch.as_tensor(self.offset, dtype=m.dtype, device=m.device)
+            matrix = torch.as_tensor(self.matrix, dtype=m.dtype, device=m.device)
+            return (m - offset) @ matrix.T
+        return (np.asarray(m) - self.offset) @ self.matrix.T
+
+    def to_dict(self) -> dict:
+        """Plain lists and floats (JSON- and checkpoint-friendly)."""
+        return {"offset": self.offset.tolist(), "matrix": self.matrix.tolist(),
+                "field_strength_uT": float(self.field_strength_uT)}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "MagCalibration":
+        """Inverse of :meth:`to_dict`; rejects missing keys and wrong shapes."""
+        missing = [k for k in ("offset", "matrix", "field_strength_uT") if k not in d]
+        if missing:
+            raise ValueError(f"magnetometer calibration is missing {missing}; got keys {sorted(d)}")
+        offset = np.asarray(d["offset"], dtype=float)
+        matrix = np.asarray(d["matrix"], dtype=float)
+        if offset.shape != (3,) or matrix.shape != (3, 3):
+            raise ValueError(f"magnetometer calibration needs offset (3,) and matrix (3, 3), "
+                             f"got {offset.shape} and {matrix.shape}")
+        return cls(offset=offset, matrix=matrix, field_strength_uT=float(d["field_strength_uT"]))
+
+
+def fit_ellipsoid(samples, min_samples: int = MIN_SAMPLES,
+                  min_eigen_ratio: float = MIN_EIGEN_RATIO) -> MagCalibration:
+    """Fit hard- and soft-iron calibration to raw magnetometer samples ``(N, 3)`` µT.
+
+    Least-squares fit of the general quadric ``yᵀAy + bᵀy + c = 0`` (unit-norm coefficients, the
+    smallest eigenvector of the design scatter matrix) to the samples centred and scaled for
+    conditioning. Raises ``ValueError`` if there are too few finite samples, if they do not span
+    three dimensions (covariance eigenvalue ratio below ``min_eigen_ratio``), or if the fitted
+    quadric is not an ellipsoid.
+    """
+    x = np.asarray(samples, dtype=float)
+    if x.ndim != 2 or x.shape[1] != 3:
+        raise ValueError(f"magnetometer samples must be (N, 3), got {x.shape}")
+    bad = ~np.isfinite(x).all(axis=1)
+    if bad.any():
+        raise ValueError(f"magnetometer samples contain {int(bad.sum())} rows with NaN or inf")
+    if len(x) < min_samples:
+        raise ValueError(f"ellipsoid fit needs at least {min_samples} magnetometer samples, got {len(x)}")
+    mean = x.mean(axis=0)
+    eig = np.linalg.eigvalsh(np.cov((x - mean).T))
+    if eig[0] <= min_eigen_ratio * eig[-1]:
+        raise ValueError(
+            f"magnetometer samples span too few directions for an ellipsoid fit (covariance eigenvalues "
+            f"{np.round(eig, 3).tolist()} µT², ratio {eig[0] / eig[-1]:.2e} < {min_eigen_ratio}): rotate the "
+            f"device about all axes; a rotation in one plane does not determine the soft iron")
+    scale = float(np.sqrt(eig.sum()))
+    y = (x - mean) / scale
+    design = np.column_stack([y**2, 2 * y[:, 0] * y[:, 1], 2 * y[:, 0] * y[:, 2], 2 * y[:, 1] * y[:, 2],
+                              y, np.ones(len(y))])
+    theta = np.linalg.eigh(design.T @ design)[1][:, 0]
+    a = np.array([[theta[0], theta[3], theta[4]], [theta[3], theta[1], theta[5]], [theta[4], theta[5], theta[2]]])
+    b, c = theta[6:9], theta[9]
+    center = -0.5 * np.linalg.solve(a, b)
+    # (y − center)ᵀ A (y − center) = r, so M_y = A / r; an ellipsoid iff M_y is positive definite.
+    m_y = a / (center @ a @ center - c)
+    w_eig, w_vec = np.linalg.eigh(m_y)
+    if w_eig[0] <= 0:
+        raise ValueError(f"magnetometer samples do not fit an ellipsoid (quadric eigenvalues "
+                         f"{w_eig.round(4).tolist()}); the data cover too few orientations or are not a rotation")
+    matrix = (w_vec * np.sqrt(w_eig)) @ w_vec.T / scale  # symmetric sqrt of M_x = M_y / scale²
+    return MagCalibration(offset=mean + scale * center, matrix=matrix,
+                          field_strength_uT=float(np.linalg.det(matrix) ** (-1.0 / 3.0)))
+
+
+def calibration_samples(trajectories: Iterable[Trajectory], segment: str = "calibration",
+                        max_samples: int = MAX_FIT_SAMPLES) -> np.ndarray:
+    """Raw magnetometer samples ``(M, 3)`` to fit on, evenly strided to at most ``max_samples``.
+
+    ``segment="calibration"``: only the calibration rotations (``meta.calibration`` time spans);
+    ``"all"``: every sample.
+    """
+    if segment not in ("calibration", "all"):
+        raise ValueError(f"segment must be 'calibration' or 'all', got {segment!r}")
+    parts: list[np.ndarray] = []
+    for traj in trajectories:
+        if segment == "all":
+            parts.append(traj.mag)
+        elif traj.meta.calibration is not None:
+            t0, t1 = traj.meta.calibration
+            parts.append(traj.mag[(traj.t >= t0) & (traj.t <= t1)])
+    if not parts or sum(len(p) for p in parts) == 0:
+        raise ValueError("no magnetometer samples to calibrate on: no trajectory has a calibration segment "
+                         "(meta.calibration); use segment='all' to fit on whole trajectories")
+    samples = np.concatenate(parts)
+    stride = max(1, -(-len(samples) // max_samples))
+    return samples[::stride]
+
+
+def fit_trajectories(trajectories: Sequence[Trajectory], segment: str = "calibration",
+                     min_samples: int = MIN_SAMPLES) -> MagCalibration:
+    """:func:`fit_ellipsoid` on the samples :func:`calibration_samples` selects."""
+    return fit_ellipsoid(calibration_samples(trajectories, segment), min_samples=min_samples)

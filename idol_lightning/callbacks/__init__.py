@@ -1,0 +1,5 @@
+"""Lightning callbacks of the framework."""
+from idol_lightning.callbacks.finite_loss import FiniteLossGuard
+from idol_lightning.callbacks.prediction_writer import PredictionWriter
+
+__all__ = ["FiniteLossGuard", "PredictionWriter"]

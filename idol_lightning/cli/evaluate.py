@@ -1,0 +1,44 @@
+"""``idol-eval``: evaluate a checkpoint (Hydra config), or ``idol-eval score`` any method's predictions.
+
+    idol-eval ckpt_path=outputs/train/runs/<run>/checkpoints/last.ckpt [data=... building=...]
+    idol-eval score --data DIR --pred DIR [--out DIR] [--dataset idol|broad]
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import hydra
+from omegaconf import DictConfig
+
+from idol_lightning.cli import CONFIG_DIR
+from idol_lightning.cli.console import print_headline
+
+
+@hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name="eval")
+def _evaluate_checkpoint(cfg: DictConfig) -> None:
+    from idol_lightning.pipeline import evaluate
+
+    print_headline("evaluation finished", evaluate(cfg))
+
+
+def score_main(argv: list[str]) -> int:
+    """Score prediction files of any method against a dataset root."""
+    parser = argparse.ArgumentParser(prog="idol-eval score", description=__doc__)
+    parser.add_argument("--data", required=True, type=Path, help="dataset root (IDOL layout or BROAD folder)")
+    parser.add_argument("--pred", required=True, type=Path, help="folder of <trajectory name>.feather predictions")
+    parser.add_argument("--out", type=Path, default=None, help="where metrics.json / metrics.md go (default: --pred)")
+    parser.add_argument("--dataset", choices=["idol", "broad"], default="idol")
+    args = parser.parse_args(argv)
+    from idol_lightning.evaluation.scorer import score_command
+
+    result = score_command(args.data, args.pred, args.out or args.pred, dataset=args.dataset)
+    print_headline("scored", result.get("summary", result))
+    return 0
+
+
+def main() -> None:
+    if len(sys.argv) > 1 and sys.argv[1] == "score":
+        sys.exit(score_main(sys.argv[2:]))
+    _evaluate_checkpoint()

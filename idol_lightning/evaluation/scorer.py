@@ -1,0 +1,251 @@
+"""Score prediction files of any method against ground-truth trajectories (DESIGN §5).
+
+Each trajectory is matched by ``traj.meta.name`` to ``pred_dir/<name>.feather`` (see
+:mod:`idol_lightning.evaluation.predictions`), the prediction is brought onto the ground truth's
+timestamps, and every metric that applies is computed: orientation RMSE / mean / median when the
+file has orientations, the σ calibration shares when it also has ``sigma`` or covariances, and
+ATE / T-RTE / D-RTE when it has positions. Steps are scored where the ground truth is finite, the
+prediction covers the time and ``traj.mask`` (if any) is true.
+
+Results are per trajectory and pooled per group (``building<k>/<split>``, plus ``all``): pooled
+metrics take the RMSE over every error term of the group; ``*_traj_mean`` is the mean of the
+per-trajectory values. All values are flat dicts of floats (m, rad, shares).
+"""
+from __future__ import annotations
+
+import importlib
+import json
+import math
+from pathlib import Path
+from typing import Optional, Sequence
+
+import numpy as np
+import torch
+
+from idol_lightning.data.trajectory import Trajectory, TrajectoryMeta
+from idol_lightning.evaluation.predictions import SUFFIX, Prediction, prediction_path, read_prediction, resample_prediction
+from idol_lightning.metrics import (
+    ATE,
+    DRTE,
+    SIGMA_LEVELS,
+    TRTE,
+    CovarianceCalibration,
+    OrientationErrorStats,
+    align_orientation,
+    align_position,
+)
+
+# "none": predictions are in the ground truth's frame; "start": orientations aligned by the first
+# scored step's orientation and positions translated to its position; "start_yaw": as "start",
+# and positions also rotated about z by the initial heading difference (needs orientations).
+ALIGN_MODES = ("none", "start", "start_yaw")
+READERS = {"idol": ("idol_lightning.data.idol_reader", "read_idol_root"),
+           "broad": ("idol_lightning.data.broad_reader", "read_broad_root")}
+ALL = "all"
+_CALIBRATION_KEYS = tuple(f"within_{k:g}sigma" for k in SIGMA_LEVELS)
+_TRAJ_MEAN_KEYS = ("orient_rmse", "ate", "t_rte", "d_rte")
+
+
+def group_of(meta: TrajectoryMeta) -> Optional[str]:
+    """``building<k>/<split>``, ``building<k>`` or ``<split>``; None when the trajectory has neither."""
+    parts = ([f"building{meta.building}"] if meta.building is not None else []) + ([meta.split] if meta.split else [])
+    return "/".join(parts) or None
+
+
+class _Scores:
+    """The metrics of one trajectory or one pooled group."""
+
+    def __init__(self, window_s: float, distance_m: float) -> None:
+        self.orientation = OrientationErrorStats()
+        self.calibration = CovarianceCalibration()
+        self.ate, self.trte, self.drte = ATE(), TRTE(window_s=window_s), DRTE(distance_m=distance_m)
+        self.used: set[str] = set()
+
+    def update_orientation(self, q_est: torch.Tensor, q_gt: torch.Tensor, mask: torch.Tensor,
+                           sigma: Optional[torch.Tensor]) -> None:
+        self.orientation.update(q_est, q_gt, mask)
+        self.used.add("orientation")
+        if sigma is not None:
+            self.calibration.update(q_est, q_gt, mask=mask, sigma=sigma)
+            self.used.add("calibration")
+
+    def update_position(self, p_est: torch.Tensor, p_gt: torch.Tensor, mask: torch.Tensor, t: torch.Tensor) -> None:
+        self.ate.update(p_est, p_gt, mask)
+        self.trte.update(p_est, p_gt, mask, t=t)
+        self.drte.update(p_est, p_gt, mask)
+        self.used.add("position")
+
+    def summary(self) -> dict[str, float]:
+        out: dict[str, float] = {}
+        if "orientation" in self.used:
+            stats = self.orientation.compute()
+            out.update(orient_rmse=float(stats["rmse"]), orient_mean=float(stats["mean"]),
+                       orient_median=float(stats["median"]), orient_steps=int(stats["errors"].numel()))
+        if "calibration" in self.used:
+            out.update(zip(_CALIBRATION_KEYS, map(float, self.calibration.compute())))
+        if "position" in self.used:
+            out.update(ate=float(self.ate.compute()), t_rte=float(self.trte.compute()),
+                       d_rte=float(self.drte.compute()), pos_steps=int(self.ate.count))
+        return out
+
+    def sorted_errors(self) -> np.ndarray:
+        return self.orientation.compute()["errors"].numpy() if "orientation" in self.used else np.zeros(0)
+
+
+def _first(valid: np.ndarray) -> int:
+    return int(np.argmax(valid))
+
+
+def _t(x: np.ndarray) -> torch.Tensor:
+    """float64 (or bool) tensor sharing nothing with the trajectory's views."""
+    x = np.asarray(x)
+    return torch.from_numpy(np.ascontiguousarray(x, dtype=bool if x.dtype == bool else np.float64))
+
+
+def _score_one(traj: Trajectory, pred: Prediction, align: str, targets: list[_Scores]) -> dict:
+    """Update every ``_Scores`` in ``targets`` with this trajectory; return what applied."""
+    pred, inside = resample_prediction(pred, traj.t)
+    base = inside if traj.mask is None else inside & np.asarray(traj.mask, dtype=bool)
+    info: dict = {"steps": len(traj), "coverage": float(inside.mean())}
+    if pred.q is not None and traj.q_gt is not None:
+        valid = base & np.isfinite(traj.q_gt).all(axis=1)
+        q_est = pred.q
+        if align != "none" and valid.any():
+            q_est = align_orientation(q_est, traj.q_gt, at=_first(valid))
+        sigma = None if pred.sigma is None else _t(pred.sigma)
+        for s in targets:
+            s.update_orientation(_t(q_est), _t(traj.q_gt), _t(valid), sigma)
+    if pred.pos is not None and traj.p_gt is not None:
+        dims = min(pred.pos.shape[1], traj.p_gt.shape[1])
+        p_gt = traj.p_gt[:, :dims]
+        valid = base & np.isfinite(p_gt[:, :2]).all(axis=1)
+        p_est = pred.pos[:, :dims]
+        if align != "none" and valid.any():
+            if align == "start_yaw" and (pred.q is None or traj.q_gt is None):
+                raise ValueError(f"{pred.source}: align='start_yaw' needs orientations in the prediction "
+                                 f"and the ground truth")
+            p_est = align_position(p_est, p_gt, pred.q, traj.q_gt, yaw=align == "start_yaw", at=_first(valid))
+        # Masked rows may hold NaN; metrics skip them through the mask.
+        for s in targets:
+            s.update_position(_t(p_est), _t(p_gt), _t(valid), _t(traj.t))
+    return info
+
+
+def score(trajectories: Sequence[Trajectory], pred_dir: Path, align: str = "none", window_s: float = 60.0,
+          distance_m: float = 1.0, allow_missing: bool = False) -> dict:
+    """Score the predictions in ``pred_dir`` against ``trajectories``.
+
+    Returns ``{"settings", "summary" (the "all" group), "groups": {group: {...}},
+    "trajectories": {name: {...}}, "missing": [names without a file], "unmatched": [files
+    without a trajectory], "orientation_errors": {group: sorted errors (rad) for the CDF}}``.
+    Raises ``FileNotFoundError`` if a trajectory has no prediction file (unless
+    ``allow_missing``) or none has.
+    """
+    if align not in ALIGN_MODES:
+        raise ValueError(f"align must be one of {ALIGN_MODES}, got {align!r}")
+    pred_dir = Path(pred_dir)
+    if not pred_dir.is_dir():
+        raise FileNotFoundError(f"{pred_dir}: prediction folder not found")
+    names = [traj.meta.name for traj in trajectories]
+    missing = [n for n in names if not prediction_path(pred_dir, n).is_file()]
+    if missing and (not allow_missing or len(missing) == len(names)):
+        raise FileNotFoundError(f"{pred_dir}: no prediction file for {len(missing)} of {len(names)} trajectories "
+                                f"(e.g. {', '.join(prediction_path(pred_dir, n).name for n in missing[:3])}; "
+                                f"expected <pred_dir>/<trajectory name>{SUFFIX})")
+    found = {p.relative_to(pred_dir).as_posix()[: -len(SUFFIX)] for p in pred_dir.rglob(f"*{SUFFIX}")}
+    groups: dict[str, _Scores] = {ALL: _Scores(window_s, distance_m)}
+    per_traj: dict[str, dict] = {}
+    for traj in trajectories:
+        name = traj.meta.name
+        if name in missing:
+            continue
+        group = group_of(traj.meta)
+        targets = [_Scores(window_s, distance_m), groups[ALL]]
+        if group is not None:
+            targets.append(groups.setdefault(group, _Scores(window_s, distance_m)))
+        info = _score_one(traj, read_prediction(prediction_path(pred_dir, name)), align, targets)
+        per_traj[name] = {"group": group, **info, **targets[0].summary()}
+    group_results = {}
+    for key, scores in groups.items():
+        members = [r for r in per_traj.values() if key == ALL or r["group"] == key]
+        summary = {"trajectories": len(members), **scores.summary()}
+        for metric in _TRAJ_MEAN_KEYS:
+            values = [r[metric] for r in members if metric in r]
+            if values:
+                summary[f"{metric}_traj_mean"] = float(np.mean(values))
+        group_results[key] = summary
+    return {
+        "settings": {"pred_dir": str(pred_dir), "align": align, "window_s": window_s, "distance_m": distance_m},
+        "summary": group_results[ALL],
+        "groups": group_results,
+        "trajectories": per_traj,
+        "missing": missing,
+        "unmatched": sorted(found - set(names)),
+        "orientation_errors": {key: s.sorted_errors() for key, s in groups.items() if "orientation" in s.used},
+    }
+
+
+def _jsonable(value):
+    if isinstance(value, dict):
+        return {k: _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+_COLUMNS = [("trajectories", "trajectories", "{:d}"), ("coverage", "coverage", "{:.3f}"),
+            ("orient_rmse", "orient. RMSE (rad)", "{:.4f}"), ("orient_mean", "mean (rad)", "{:.4f}"),
+            ("orient_median", "median (rad)", "{:.4f}"), ("within_1sigma", "≤1σ", "{:.3f}"),
+            ("within_2sigma", "≤2σ", "{:.3f}"), ("within_3sigma", "≤3σ", "{:.3f}"), ("ate", "ATE (m)", "{:.3f}"),
+            ("t_rte", "T-RTE (m)", "{:.3f}"), ("d_rte", "D-RTE (m)", "{:.3f}"),
+            ("ate_traj_mean", "ATE traj. mean (m)", "{:.3f}")]
+
+
+def _table(rows: dict[str, dict], first: str) -> list[str]:
+    columns = [c for c in _COLUMNS if any(c[0] in r for r in rows.values())]
+    lines = [f"| {first} | " + " | ".join(c[1] for c in columns) + " |",
+             "|---|" + "---:|" * len(columns)]
+    for key, row in rows.items():
+        cells = []
+        for name, _, fmt in columns:
+            value = row.get(name)
+            cells.append("–" if value is None or (isinstance(value, float) and not math.isfinite(value))
+                         else fmt.format(value))
+        lines.append(f"| {key} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def write_report(result: dict, out_dir: Path) -> dict[str, Path]:
+    """Write ``metrics.json``, ``metrics.md`` and (if any orientation) ``orientation_errors.npz`` to ``out_dir``."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = {"json": out_dir / "metrics.json", "markdown": out_dir / "metrics.md"}
+    plain = {k: v for k, v in result.items() if k != "orientation_errors"}
+    paths["json"].write_text(json.dumps(_jsonable(plain), indent=2, allow_nan=False) + "\n")
+    s = result["settings"]
+    lines = ["# Metrics", "",
+             f"Predictions: `{s['pred_dir']}`; alignment: {s['align']}; T-RTE window {s['window_s']:g} s; "
+             f"D-RTE distance {s['distance_m']:g} m. Pooled values are RMSE over all steps of a group.", "",
+             "## Groups", "", *_table(result["groups"], "group"), "",
+             "## Trajectories", "", *_table(result["trajectories"], "trajectory"), ""]
+    if result["missing"]:
+        lines += [f"Not scored (no prediction file): {', '.join(result['missing'])}", ""]
+    paths["markdown"].write_text("\n".join(lines))
+    if result["orientation_errors"]:
+        paths["errors"] = out_dir / "orientation_errors.npz"
+        np.savez_compressed(paths["errors"], **{k.replace("/", "__"): v for k, v in result["orientation_errors"].items()})
+    return paths
+
+
+def score_command(data_root: Path, pred_dir: Path, out_dir: Path, dataset: str = "idol", align: str = "none",
+                  allow_missing: bool = False) -> dict:
+    """Read ``data_root`` with the dataset's reader, :func:`score` ``pred_dir`` and :func:`write_report` to ``out_dir``."""
+    if dataset not in READERS:
+        raise ValueError(f"unknown dataset {dataset!r}; choose one of {sorted(READERS)}")
+    module, function = READERS[dataset]
+    trajectories = getattr(importlib.import_module(module), function)(Path(data_root))
+    result = score(trajectories, pred_dir, align=align, allow_missing=allow_missing)
+    write_report(result, out_dir)
+    return result

@@ -1,0 +1,134 @@
+"""Orientation metrics (paper §Experiments, DESIGN §5).
+
+The error of one step is the angle ``|q_gt ⊟ q̂|`` (rad, in ``[0, π]``, the same for ``±q``); the
+main number is ``RMSE = sqrt(mean |q_gt ⊟ q̂|²)``, also given as mean, median and the error CDF.
+
+Shapes: quaternions ``(..., 4)`` (scalar first, device → world), an optional boolean ``mask (...)``
+of the steps to score. Leading dimensions are pooled. Functions take torch tensors or numpy
+arrays; reductions return 0-d float64 tensors (NaN when there is no valid step).
+"""
+from __future__ import annotations
+
+from typing import Optional
+
+import numpy as np
+import torch
+from torchmetrics import Metric
+from torchmetrics.utilities import dim_zero_cat
+
+from idol_lightning.geometry import angle_error, quat_conj, quat_mul
+
+
+def _tensor(x) -> torch.Tensor:
+    return torch.as_tensor(x, dtype=torch.float64) if isinstance(x, np.ndarray) else x
+
+
+def _check_mask(errors: torch.Tensor, mask) -> torch.Tensor:
+    if mask is None:
+        return torch.ones_like(errors, dtype=torch.bool)
+    mask = torch.as_tensor(mask, device=errors.device).bool()
+    if mask.shape != errors.shape:
+        raise ValueError(f"mask {tuple(mask.shape)} does not match the orientations' leading shape {tuple(errors.shape)}")
+    return mask
+
+
+def orientation_errors(q_gt, q_est) -> torch.Tensor:
+    """Angle errors ``|q_gt ⊟ q̂|`` (rad) of ``(..., 4)`` quaternions, shape ``(...)``."""
+    q_gt, q_est = _tensor(q_gt), _tensor(q_est)
+    if q_gt.shape != q_est.shape or q_gt.shape[-1] != 4:
+        raise ValueError(f"orientations must both be (..., 4); got {tuple(q_gt.shape)} and {tuple(q_est.shape)}")
+    return angle_error(q_gt, q_est.to(q_gt.dtype))
+
+
+def orientation_sums(q_gt, q_est, mask=None) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(Σ |q_gt ⊟ q̂|², number of valid steps)`` as float64 0-d tensors."""
+    err = orientation_errors(q_gt, q_est).double()
+    valid = _check_mask(err, mask)
+    return torch.where(valid, err**2, torch.zeros_like(err)).sum(), valid.sum().double()
+
+
+def orientation_rmse(q_gt, q_est, mask=None) -> torch.Tensor:
+    """``sqrt(mean |q_gt ⊟ q̂|²)`` in rad over the valid steps."""
+    sum_sq, count = orientation_sums(q_gt, q_est, mask)
+    return torch.sqrt(sum_sq / count)
+
+
+def error_stats(errors) -> dict[str, torch.Tensor]:
+    """``mean``, ``median``, ``rmse`` (rad) of a flat set of angle errors, and ``errors`` sorted (for a CDF).
+
+    The median of an even count is the mean of the two middle values.
+    """
+    errors = _tensor(errors).reshape(-1).double()
+    n = errors.numel()
+    if n == 0:
+        nan = torch.tensor(float("nan"), dtype=torch.float64, device=errors.device)
+        return {"mean": nan, "median": nan, "rmse": nan, "errors": errors}
+    ordered = errors.sort().values
+    return {
+        "mean": errors.mean(),
+        "median": 0.5 * (ordered[(n - 1) // 2] + ordered[n // 2]),
+        "rmse": torch.sqrt((errors**2).mean()),
+        "errors": ordered,
+    }
+
+
+def error_cdf(errors) -> tuple[torch.Tensor, torch.Tensor]:
+    """Empirical CDF: sorted errors and the share of errors ``≤`` each, ``(k+1)/n``."""
+    ordered = _tensor(errors).reshape(-1).sort().values
+    n = ordered.numel()
+    return ordered, torch.arange(1, n + 1, dtype=torch.float64, device=ordered.device) / max(n, 1)
+
+
+def align_orientation(q_est, q_gt, at: int = 0):
+    """Re-express estimates from their own world frame in the ground truth's, using one step.
+
+    ``q_gt[at] ⊗ q_est[at]⁻¹ ⊗ q_est`` for ``(..., N, 4)``: a constant world-frame rotation that
+    makes the estimate exact at step ``at`` (DESIGN §5: never fitted over the whole trajectory).
+    """
+    offset = quat_mul(q_gt[..., at : at + 1, :], quat_conj(q_est[..., at : at + 1, :]))
+    return quat_mul(offset, q_est)
+
+
+class OrientationRMSE(Metric):
+    """``sqrt(mean |q_gt ⊟ q̂|²)`` (rad) pooled over all valid steps of all updates."""
+
+    is_differentiable = False
+    higher_is_better = False
+    full_state_update = False
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.add_state("sum_sq", default=torch.tensor(0.0, dtype=torch.float64), dist_reduce_fx="sum")
+        self.add_state("count", default=torch.tensor(0.0, dtype=torch.float64), dist_reduce_fx="sum")
+
+    def update(self, preds: torch.Tensor, target: torch.Tensor, mask: Optional[torch.Tensor] = None) -> None:
+        """``preds``/``target`` quaternions ``(..., 4)``, ``mask (...)`` boolean."""
+        sum_sq, count = orientation_sums(target, preds, mask)
+        self.sum_sq += sum_sq.to(self.sum_sq)
+        self.count += count.to(self.count)
+
+    def compute(self) -> torch.Tensor:
+        return torch.sqrt(self.sum_sq / self.count)
+
+
+class OrientationErrorStats(Metric):
+    """Keeps every valid step's angle error; ``compute`` gives :func:`error_stats` (mean, median, rmse, errors)."""
+
+    is_differentiable = False
+    higher_is_better = False
+    full_state_update = False
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.add_state("errors", default=[], dist_reduce_fx="cat")
+
+    def update(self, preds: torch.Tensor, target: torch.Tensor, mask: Optional[torch.Tensor] = None) -> None:
+        """``preds``/``target`` quaternions ``(..., 4)``, ``mask (...)`` boolean."""
+        err = orientation_errors(target, preds).double()
+        self.errors.append(err[_check_mask(err, mask)])
+
+    def compute(self) -> dict[str, torch.Tensor]:
+        errors = self.errors  # a list of tensors, or one tensor after a DDP sync
+        if isinstance(errors, list):
+            errors = dim_zero_cat(errors) if errors else torch.zeros(0, dtype=torch.float64, device=self.device)
+        return error_stats(errors)

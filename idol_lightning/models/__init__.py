@@ -1,0 +1,1 @@
+"""Networks (plain ``nn.Module``s; training logic lives in ``idol_lightning.modules``)."""

@@ -1,0 +1,1 @@
+"""LightningModules: training, validation and test logic around the networks."""

@@ -1,0 +1,78 @@
+"""LightningModule for OrientNet: manifold NLL on windows, whole-trajectory validation and test."""
+from __future__ import annotations
+
+from typing import Any, Callable, Optional
+
+import lightning as L
+import torch
+from torchmetrics import MeanMetric
+
+from idol_lightning.losses import manifold_nll
+from idol_lightning.metrics import CovarianceCalibration, OrientationRMSE
+from idol_lightning.models.covariance import covariance_from_cholesky
+from idol_lightning.models.orientnet import OrientNet
+
+
+class OrientationModule(L.LightningModule):
+    """Trains OrientNet (paper: Adam, lr 5e-4, batch 64, ~20 epochs).
+
+    Training batches are windows ``{"x": (B, T, 9), "q": (B, T, 4), "mask": (B, T)}``; the first
+    ``burn_in`` steps of each window are not scored (the LSTM starts from a zero state there, while
+    at test time its state is carried through the whole trajectory). Validation and test run the
+    network over whole trajectories (batch of one), so the reported RMSE is the paper's measure.
+    """
+
+    def __init__(self, net: OrientNet, optimizer: Callable[..., torch.optim.Optimizer],
+                 scheduler: Optional[Callable[..., Any]] = None, burn_in: int = 0) -> None:
+        super().__init__()
+        self.save_hyperparameters(logger=False, ignore=["net"])
+        self.net = net
+        self.train_loss = MeanMetric()
+        self.val_loss = MeanMetric()
+        self.val_rmse = OrientationRMSE()
+        self.test_rmse = OrientationRMSE()
+        self.test_calibration = CovarianceCalibration()
+
+    def forward(self, x: torch.Tensor, state=None):
+        return self.net(x, state)
+
+    def _loss(self, batch: dict, burn_in: int = 0):
+        q, chol, _ = self.net(batch["x"])
+        mask = batch["mask"].clone()
+        mask[:, :burn_in] = False
+        return manifold_nll(batch["q"], q, chol, mask), q, chol, mask
+
+    def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
+        loss, *_ = self._loss(batch, self.hparams.burn_in)
+        self.train_loss(loss)
+        self.log("train/loss", self.train_loss, on_step=True, on_epoch=True, prog_bar=True,
+                 batch_size=batch["x"].shape[0])
+        return loss
+
+    def validation_step(self, batch: dict, batch_idx: int) -> None:
+        loss, q, _, mask = self._loss(batch)
+        self.val_loss(loss)
+        self.val_rmse.update(q, batch["q"], mask)
+        self.log("val/loss", self.val_loss, on_epoch=True, batch_size=1)
+        self.log("val/orient_rmse", self.val_rmse, on_epoch=True, prog_bar=True, batch_size=1)
+
+    def test_step(self, batch: dict, batch_idx: int) -> dict:
+        _, q, chol, mask = self._loss(batch)
+        cov = covariance_from_cholesky(chol)
+        self.test_rmse.update(q, batch["q"], mask)
+        self.test_calibration.update(q, batch["q"], cov, mask)
+        self.log("test/orient_rmse", self.test_rmse, on_epoch=True, batch_size=1)
+        return {"name": batch["name"][0], "t": batch["t"][0], "q": q[0].detach(), "cov": cov[0].detach()}
+
+    def on_test_epoch_end(self) -> None:
+        shares = self.test_calibration.compute()
+        for k, share in zip((1, 2, 3), shares):
+            self.log(f"test/within_{k}sigma", share)
+        self.test_calibration.reset()
+
+    def configure_optimizers(self):
+        optimizer = self.hparams.optimizer(params=self.parameters())
+        if self.hparams.scheduler is None:
+            return optimizer
+        scheduler = self.hparams.scheduler(optimizer=optimizer)
+        return {"optimizer": optimizer, "lr_scheduler": {"scheduler": scheduler, "monitor": "val/loss"}}

@@ -1,0 +1,1 @@
+"""Run plumbing: instantiation from config, run metadata, logging helpers."""

@@ -1,0 +1,71 @@
+"""Every config composes, every node instantiates, typos fail at start-up."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import hydra
+import pytest
+from hydra.errors import ConfigCompositionException
+from omegaconf import OmegaConf
+
+from conftest import CONFIG_DIR, compose
+
+CONF = Path(CONFIG_DIR)
+GROUPS = ["data", "building", "subjects", "model", "task", "trainer", "callbacks", "logger"]
+OPTIONS = [(g, p.stem) for g in GROUPS for p in sorted((CONF / g).glob("*.yaml"))]
+EXPERIMENTS = sorted(p.stem for p in (CONF / "experiment").glob("*.yaml"))
+DEBUG = sorted(p.stem for p in (CONF / "debug").glob("*.yaml"))
+
+
+@pytest.mark.parametrize("group,option", OPTIONS, ids=[f"{g}={o}" for g, o in OPTIONS])
+def test_group_option_composes_and_instantiates(group, option, tmp_path):
+    overrides = [f"{group}={option}"]
+    if group == "data" and option == "idol":
+        overrides.append(f"data.root={tmp_path}")
+    cfg = compose("train", overrides, tmp_path)
+    OmegaConf.resolve(cfg)
+    hydra.utils.instantiate(cfg.task)
+    hydra.utils.instantiate(cfg.data)
+    if group == "trainer" and option != "cpu":
+        return  # gpu/ddp trainers need the hardware; their config resolving is the check here
+    for name in ("callbacks", "logger"):
+        for node in (cfg.get(name) or {}).values():
+            if name == "logger" and "Wandb" in node._target_:
+                continue  # constructing a W&B run is exercised by the train-loop test
+            hydra.utils.instantiate(node)
+
+
+@pytest.mark.parametrize("name", EXPERIMENTS)
+def test_experiment_composes_with_plus(name, tmp_path):
+    cfg = compose("train", [f"+experiment={name}"], tmp_path)
+    OmegaConf.resolve(cfg)
+    assert cfg.task_name == name
+    hydra.utils.instantiate(cfg.task)
+
+
+@pytest.mark.parametrize("name", DEBUG)
+def test_debug_config_composes(name, tmp_path):
+    OmegaConf.resolve(compose("train", [f"+debug={name}"], tmp_path))
+
+
+def test_eval_config_composes(tmp_path):
+    cfg = compose("eval", ["ckpt_path=x.ckpt"], tmp_path)
+    OmegaConf.resolve(cfg)
+    assert cfg.ckpt_path == "x.ckpt"
+
+
+def test_typo_in_override_fails_at_start(tmp_path):
+    with pytest.raises(ConfigCompositionException, match="max_epoch"):
+        compose("train", ["trainer.max_epoch=3"], tmp_path)
+
+
+def test_unknown_group_option_fails_at_start(tmp_path):
+    with pytest.raises(ConfigCompositionException, match="building"):
+        compose("train", ["building=b9"], tmp_path)
+
+
+def test_building_and_subjects_select_folders(tmp_path):
+    cfg = compose("train", ["building=b2", "subjects=unknown"], tmp_path)
+    assert list(cfg.data.buildings) == [2]
+    assert list(cfg.data.fit_splits) == ["known"]
+    assert list(cfg.data.test_splits) == ["unknown"]

@@ -1,0 +1,273 @@
+"""The IDOL reader: unit and frame conversions, metadata, discovery and root reading (DESIGN §2.2)."""
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+from idol_fixture import T0, YAW_RATE, idol_frame, phone_orientation, write_frame, write_idol_root, write_metadata
+
+from idol_lightning.data import idol_layout as L
+from idol_lightning.data.idol_reader import (
+    IdolReaderConfig,
+    discover,
+    read_idol_file,
+    read_idol_root,
+    read_metadata,
+)
+from idol_lightning.data.trajectory import TrajectoryMeta
+from idol_lightning.data.validation import DataError
+from idol_lightning.geometry import boxminus, from_rotmat, normalize, quat_mul, quat_rotate, to_rotmat
+
+N = 300
+
+
+def angle(q1, q2):
+    return np.linalg.norm(boxminus(q1, q2), axis=-1)
+
+
+@pytest.fixture
+def one_file(tmp_path):
+    frame = idol_frame(N)
+    return frame, write_frame(tmp_path / "building1" / "known" / "12.feather", frame)
+
+
+def test_flat_still_phone_reads_plus_g_up(one_file):
+    frame, path = one_file
+    assert frame["iphoneAccZ"].mean() == pytest.approx(-1.0, abs=0.01)  # CoreMotion sign, in g
+    tr, = read_idol_file(path)
+    np.testing.assert_allclose(tr.acc.mean(axis=0), [0.0, 0.0, 9.80665], atol=0.01)
+    # Rotated to the world frame by the ground truth, specific force points up.
+    np.testing.assert_allclose(quat_rotate(tr.q_gt, tr.acc).mean(axis=0), [0.0, 0.0, 9.80665], atol=0.01)
+
+
+def test_q_gt_is_rig_composed_with_the_extrinsic(one_file):
+    frame, path = one_file
+    rig = normalize(frame[L.GT_ORIENT].to_numpy(copy=True))
+    tr, = read_idol_file(path)
+    u, _, vt = np.linalg.svd(L.R_STENCIL_PHONE)
+    np.testing.assert_allclose(tr.q_gt, quat_mul(rig, from_rotmat(u @ vt)), atol=1e-12)
+    assert angle(tr.q_gt, phone_orientation(tr.t - T0)).max() < 1e-6  # the fixture's phone orientation
+    same, = read_idol_file(path, cfg=IdolReaderConfig(extrinsic="identity"))
+    np.testing.assert_allclose(same.q_gt, rig, atol=1e-12)
+    assert angle(same.q_gt, tr.q_gt).min() > np.radians(179)  # the phone sits turned ~180° on the rig
+
+
+def test_extrinsic_is_orthonormalised():
+    q = IdolReaderConfig().extrinsic_quaternion()
+    R = to_rotmat(q)
+    np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(R, L.R_STENCIL_PHONE, atol=1e-4)
+
+
+def test_extrinsic_as_a_matrix(one_file):
+    frame, path = one_file
+    yaw90 = [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]
+    tr, = read_idol_file(path, cfg=IdolReaderConfig(extrinsic=yaw90))
+    expected = quat_mul(normalize(frame[L.GT_ORIENT].to_numpy(copy=True)), np.array([np.cos(np.pi / 4), 0, 0, np.sin(np.pi / 4)]))
+    assert angle(tr.q_gt, expected).max() < 1e-9
+
+
+@pytest.mark.parametrize("bad", ["stencil", [[1.0, 0.0], [0.0, 1.0]], [[2.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0]],
+                                 [[1.0, 0, 0], [0, 1.0, 0], [0, 0, -1.0]]])
+def test_bad_extrinsic_fails_at_construction(bad):
+    with pytest.raises(ValueError, match="extrinsic"):
+        IdolReaderConfig(extrinsic=bad)
+
+
+def test_other_channels_and_meta(one_file):
+    frame, path = one_file
+    tr, = read_idol_file(path)
+    np.testing.assert_array_equal(tr.t, frame[L.TIMESTAMP].to_numpy())
+    np.testing.assert_array_equal(tr.gyr, frame[L.PHONE_GYR].to_numpy())
+    np.testing.assert_array_equal(tr.mag, frame[L.PHONE_MAG].to_numpy())
+    np.testing.assert_array_equal(tr.p_gt, frame[L.GT_POS].to_numpy())
+    np.testing.assert_allclose(tr.q_api, frame[L.API_ORIENT].to_numpy(), atol=1e-12)
+    assert tr.gyr[:, 2].mean() == pytest.approx(YAW_RATE, abs=1e-3)
+    assert tr.meta.name == "building1/known/12" and tr.meta.building == 1 and tr.meta.split == "known"
+    assert tr.meta.dataset == "idol" and tr.meta.source == path and tr.repairs == []
+
+
+def test_accelerometer_unit_and_sign_by_config(one_file):
+    frame, path = one_file
+    tr, = read_idol_file(path, cfg=IdolReaderConfig(acc_unit_g=False, acc_sign=1.0))
+    np.testing.assert_array_equal(tr.acc, frame[L.PHONE_ACC].to_numpy())
+
+
+def test_stencil_and_index_columns_are_optional(one_file, tmp_path):
+    frame, _ = one_file
+    path = write_frame(tmp_path / "bare.feather", frame[L.REQUIRED_COLUMNS])
+    tr, = read_idol_file(path)
+    assert len(tr) == N and tr.meta.name == "bare" and tr.meta.building is None
+
+
+def test_trim_jostle(one_file):
+    _, path = one_file
+    tr, = read_idol_file(path, cfg=IdolReaderConfig(trim_jostle_s=0.5))
+    assert tr.t[0] - T0 == pytest.approx(0.5, abs=1e-5)
+    assert (T0 + 2.99) - tr.t[-1] == pytest.approx(0.5, abs=1e-5)
+
+
+def meta_with(path, calibration):
+    return TrajectoryMeta(name="building1/known/12", dataset="idol", source=path, building=1, split="known",
+                          subject=4, calibration=calibration, has_calibration=True)
+
+
+def test_trim_calibration_absolute_span_in_the_middle_splits(one_file):
+    _, path = one_file
+    cfg = IdolReaderConfig(trim_calibration=True)
+    parts = read_idol_file(path, meta_with(path, (T0 + 1.0, T0 + 1.5)), cfg)
+    assert [tr.meta.name for tr in parts] == ["building1/known/12#0", "building1/known/12#1"]
+    assert parts[0].t[-1] < T0 + 1.0 and parts[1].t[0] > T0 + 1.5
+    assert all(tr.meta.subject == 4 for tr in parts)
+    untrimmed, = read_idol_file(path, meta_with(path, (T0 + 1.0, T0 + 1.5)))
+    assert len(untrimmed) == N and untrimmed.meta.calibration == (T0 + 1.0, T0 + 1.5)
+
+
+def test_trim_calibration_span_relative_to_the_start(one_file):
+    _, path = one_file
+    tr, = read_idol_file(path, meta_with(path, (0.0, 1.0)), IdolReaderConfig(trim_calibration=True))
+    assert tr.t[0] > T0 + 1.0 and tr.meta.calibration == (T0, T0 + 1.0)
+
+
+def test_calibration_span_outside_the_recording(one_file):
+    _, path = one_file
+    with pytest.raises(DataError, match="calibration span .* outside the recording") as info:
+        read_idol_file(path, meta_with(path, (T0 + 10.0, T0 + 20.0)))
+    assert str(info.value).startswith(str(path))
+
+
+def test_calibration_without_span_is_noted(one_file):
+    _, path = one_file
+    tr, = read_idol_file(path, meta_with(path, None), IdolReaderConfig(trim_calibration=True))
+    assert len(tr) == N and any("span is not in metadata" in r for r in tr.repairs)
+
+
+# --- metadata ---------------------------------------------------------------------------------------
+
+@pytest.fixture
+def folder(tmp_path):
+    folder = tmp_path / "building1" / "known"
+    for stem in ("3", "4"):
+        write_frame(folder / f"{stem}.feather", idol_frame(150))
+    return folder
+
+
+def metadata_error(folder, entries, *fragments, **kwargs):
+    path = write_metadata(folder, entries) if entries is not None else folder / L.METADATA_FILE
+    with pytest.raises(DataError) as info:
+        read_metadata(folder, **kwargs)
+    message = str(info.value)
+    assert message.startswith(str(path)), message
+    for fragment in fragments:
+        assert fragment in message, message
+
+
+def good(subject=1, calibration=False):
+    return {"subjectID": subject, "calibration": calibration}
+
+
+def test_metadata_is_parsed(folder):
+    write_metadata(folder, {"3": good(1), "4": good(2, [10.0, 25])})
+    assert read_metadata(folder) == {"3": {"subjectID": 1, "calibration": False},
+                                     "4": {"subjectID": 2, "calibration": (10.0, 25.0)}}
+
+
+def test_metadata_missing(folder):
+    metadata_error(folder, None, "metadata file not found")
+
+
+def test_metadata_not_json(folder):
+    (folder / L.METADATA_FILE).write_text("{3: ")
+    metadata_error(folder, None, "not valid JSON")
+
+
+def test_metadata_lists_a_missing_file(folder):
+    metadata_error(folder, {"3": good(), "4": good(), "9": good()}, "lists files that do not exist: 9.feather")
+
+
+def test_metadata_misses_a_file(folder):
+    metadata_error(folder, {"3": good()}, "does not list these files: 4.feather")
+
+
+@pytest.mark.parametrize(("entries", "fragment"), [
+    ([{"subjectID": 1}], "top level is a list"),
+    ({"3": 1, "4": good()}, "entry '3' is a int"),
+    ({"3": {"subjectId": 1, "calibration": False}, "4": good()},
+     "entry '3': missing keys: subjectID; misnamed keys: 'subjectId' (did you mean 'subjectID'?)"),
+    ({"3": {**good(), "walkID": 2}, "4": good()}, "entry '3' has unknown keys ['walkID']"),
+    ({"3": good(calibration=[5.0]), "4": good()}, "calibration must be false, true or [t_start, t_end]"),
+    ({"3": good(calibration=[5.0, 1.0]), "4": good()}, "t_start < t_end"),
+])
+def test_metadata_bad_shape(folder, entries, fragment):
+    metadata_error(folder, entries, fragment)
+
+
+@pytest.mark.parametrize("subject", ["1", 1.5, True, None])
+def test_metadata_non_integer_subject(folder, subject):
+    metadata_error(folder, {"3": good(subject), "4": good()}, "entry '3': subjectID must be an integer")
+
+
+def test_metadata_unknown_subject(folder):
+    metadata_error(folder, {"3": good(1), "4": good(99)}, "entry '4': unknown subject 99", allowed_subjects={1, 2})
+
+
+# --- discovery and roots -----------------------------------------------------------------------------
+
+def test_missing_or_empty_root_tells_how_to_get_data(tmp_path):
+    for root in (tmp_path / "absent", tmp_path):
+        with pytest.raises(DataError) as info:
+            discover(root)
+        message = str(info.value)
+        assert message.startswith(str(root))
+        assert "idol-data simulate --preset mini --out DIR" in message and "4484093" in message
+
+
+def test_discover_layout(tmp_path):
+    root = write_idol_root(tmp_path / "root")
+    (root / "building1" / "Known").mkdir()  # not part of the layout
+    (root / "building7" / "known").mkdir(parents=True)
+    found = discover(root)
+    assert [(b, s) for b, s, _ in found] == [(1, "train"), (1, "known"), (1, "unknown"), (2, "known"), (2, "unknown")]
+    assert found[0][2] == root / "building1" / "train"
+
+
+def test_read_root_sorted_with_metadata(tmp_path):
+    root = write_idol_root(tmp_path / "root", calibration={"2": [T0 + 0.5, T0 + 1.0]})
+    trs = read_idol_root(root)
+    names = [tr.meta.name for tr in trs]
+    assert names == sorted(names) and len(names) == 6
+    by_name = {tr.meta.name: tr for tr in trs}
+    assert by_name["building1/unknown/3"].meta.subject == 7
+    assert by_name["building1/known/2"].meta.calibration == (T0 + 0.5, T0 + 1.0)
+    assert by_name["building1/known/2"].meta.has_calibration
+    assert not by_name["building1/train/0"].meta.has_calibration
+    assert [tr.meta.name for tr in read_idol_root(root)] == names  # deterministic
+
+
+def test_read_root_selection(tmp_path):
+    root = write_idol_root(tmp_path / "root")
+    trs = read_idol_root(root, buildings=[2], splits=["unknown"])
+    assert [tr.meta.name for tr in trs] == ["building2/unknown/5"]
+    with pytest.raises(DataError, match="no folder for buildings=.2. splits=.'train'."):
+        read_idol_root(root, buildings=[2], splits=["train"])
+    with pytest.raises(ValueError, match="unknown split"):
+        read_idol_root(root, splits=["test"])
+
+
+def test_unknown_subjects_must_be_disjoint_from_known(tmp_path):
+    layout = {(1, "train"): {"0": 1}, (1, "known"): {"1": 2}, (1, "unknown"): {"2": 2}}
+    root = write_idol_root(tmp_path / "root", layout=layout)
+    with pytest.raises(DataError) as info:
+        read_idol_root(root)
+    message = str(info.value)
+    assert message.startswith(str(root / "building1" / "unknown"))
+    assert str(root / "building1" / "known") in message and "subjects [2]" in message
+
+
+def test_root_reading_stops_at_a_bad_file(tmp_path):
+    root = write_idol_root(tmp_path / "root")
+    bad = root / "building2" / "known" / "4.feather"
+    write_frame(bad, pd.read_feather(bad).drop(columns=["iphoneAccX"]))
+    with pytest.raises(DataError, match="missing columns: iphoneAccX") as info:
+        read_idol_root(root)
+    assert str(info.value).startswith(str(bad))
