@@ -109,4 +109,5 @@ def test_bad_files(tmp_path):
 
 
 def test_attribution():
-    assert "CC-BY-4.0" in BROAD_ATTRIBUTION and "Laidig" in BROAD_ATTRIBUTION and "10.3390/data6070072" in BROAD_ATTRIBUTION
+    for fragment in ("CC-BY-4.0", "Laidig", "10.3390/data6070072"):
+        assert fragment in BROAD_ATTRIBUTION

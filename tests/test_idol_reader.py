@@ -63,7 +63,8 @@ def test_extrinsic_as_a_matrix(one_file):
     frame, path = one_file
     yaw90 = [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]
     tr, = read_idol_file(path, cfg=IdolReaderConfig(extrinsic=yaw90))
-    expected = quat_mul(normalize(frame[L.GT_ORIENT].to_numpy(copy=True)), np.array([np.cos(np.pi / 4), 0, 0, np.sin(np.pi / 4)]))
+    q_yaw90 = np.array([np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)])
+    expected = quat_mul(normalize(frame[L.GT_ORIENT].to_numpy(copy=True)), q_yaw90)
     assert angle(tr.q_gt, expected).max() < 1e-9
 
 

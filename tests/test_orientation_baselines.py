@@ -57,7 +57,8 @@ FILTERS = {
 }
 # RMS error (deg) after 5 s on the synthetic case; MUSE has no gyro bias estimate, so the bias drifts
 # about the field axis while moving until the next rest.
-SYNTHETIC_RMS_DEG = {"madgwick": 1.0, "mahony": 1.5, "vqf": 1.0, "vqf_offline": 0.5, "muse": 2.5}
+# Measured: Madgwick 0.30, Mahony 0.64, VQF 0.10, offline VQF 0.04, MUSE 0.88, gyro integration 7.2.
+SYNTHETIC_RMS_DEG = {"madgwick": 1.0, "mahony": 1.5, "vqf": 0.5, "vqf_offline": 0.3, "muse": 2.0}
 
 
 @pytest.fixture(scope="module")
@@ -217,9 +218,9 @@ def broad():
     return (*data, rate)
 
 
-# RMS error (deg) after initial heading alignment, with margin over what was measured (VQF 0.8°,
-# Madgwick 1.6°, Mahony 1.4°, MUSE 1.7°, gyro integration 3.6° on samples 10 000–16 000).
-BROAD_RMS_DEG = {"madgwick": 3.0, "mahony": 3.0, "vqf": 1.5, "vqf_offline": 2.0, "muse": 3.0}
+# RMS error (deg) after initial heading alignment, with margin over what was measured: VQF 0.67,
+# offline VQF 0.95, Madgwick 1.31, Mahony 1.21, MUSE 1.67, gyro integration 3.18.
+BROAD_RMS_DEG = {"madgwick": 2.5, "mahony": 2.5, "vqf": 1.2, "vqf_offline": 1.5, "muse": 2.5}
 
 
 @pytest.mark.parametrize("name", sorted(FILTERS))

@@ -47,7 +47,8 @@ def test_constant_rate_with_perfect_measurements_stays_exact():
     omega = torch.tensor([[0.7, -0.4, 1.1], [0.0, 0.0, -2.0]], dtype=torch.float64)
     gyr = omega[:, None].expand(B, N, 3)
     q0 = G.from_rotvec(torch.tensor([[0.2, 0.1, -0.3], [1.0, 0.0, 0.5]], dtype=torch.float64))
-    truth = G.quat_mul(q0[:, None], G.from_rotvec(omega[:, None] * DT * torch.arange(N, dtype=torch.float64)[None, :, None]))
+    k = torch.arange(N, dtype=torch.float64)[None, :, None]
+    truth = G.quat_mul(q0[:, None], G.from_rotvec(omega[:, None] * DT * k))
     R = 1e-4 * torch.eye(3, dtype=torch.float64).expand(B, N, 3, 3)
     for transport in (False, True):
         q, P = OrientationEKF(transport_covariance=transport)(gyr, DT, truth, R)

@@ -303,10 +303,11 @@ def test_summary_collects_every_error_and_counts_the_rest(tmp_path):
     assert summary.errors[0].startswith(str(bad_nan)) and "NaN/inf" in summary.errors[0]
     assert summary.errors[1].startswith(str(truncated)) and "not a readable feather" in summary.errors[1]
     assert "unknown subjects must be disjoint" in summary.errors[2]
-    groups = {(g.building, g.split): g for g in summary.groups}
-    assert groups[1, "train"].files == 2 and groups[1, "train"].trajectories == 1 and groups[1, "train"].errors == 1
-    assert groups[1, "train"].hours == pytest.approx(3.0 / 3600)
-    assert groups[1, "known"].subjects == {1}
+    groups = {g.name: g for g in summary.groups}
+    train = groups["building1/train"]
+    assert train.files == 2 and train.trajectories == 1 and train.errors == 1
+    assert train.hours == pytest.approx(3.0 / 3600)
+    assert groups["building1/known"].subjects == {1}
     assert summary.repairs and summary.repairs[0][0] == "building1/train/0"
 
     out = io.StringIO()
@@ -326,3 +327,22 @@ def test_summary_of_a_good_root_is_ok(tmp_path):
 def test_summary_of_a_missing_root_is_an_error(tmp_path):
     summary = summarize_root(tmp_path / "nothing")
     assert len(summary.errors) == 1 and "idol-data simulate --preset mini" in summary.errors[0]
+    assert not summarize_root(tmp_path / "nothing", dataset="broad").ok
+
+
+def test_summary_of_broad_trials(tmp_path):
+    from pathlib import Path
+
+    broad = Path(__file__).resolve().parents[2] / "shared" / "data" / "broad"
+    if not broad.is_dir():
+        pytest.skip("BROAD data not available")
+    folder = tmp_path / "broad"
+    folder.mkdir()
+    for name in ("02_undisturbed_slow_rotation_B.hdf5", "10_undisturbed_slow_translation_A.hdf5"):
+        (folder / name).symlink_to(broad / name)
+    (folder / "99_broken.hdf5").write_bytes(b"not hdf5")
+    summary = summarize_root(folder, dataset="broad")
+    group, = summary.groups
+    assert group.files == 3 and group.trajectories == 2 and group.rates == pytest.approx([100.0, 100.0])
+    assert len(summary.errors) == 1 and summary.errors[0].startswith(str(folder / "99_broken.hdf5"))
+    assert any("optical ground truth lost" in note for _, note in summary.repairs)

@@ -16,8 +16,8 @@ Step ``k`` (``k ≥ 1``): the gyro sample ``ω_k`` and ``dt_k = t_k − t_{k−1
               x ← x ⊞ K (q_k ⊟ x)
               P ← (I − K) P (I − K)ᵀ + K R_k Kᵀ, symmetrised   (Joseph form)
 
-At ``k = 0`` there is no propagation (``gyr[:, 0]`` and ``dt[:, 0]`` are not used): the prior
-``(q0, P0)`` is updated with measurement 0.
+``x`` is renormalised after each prediction. At ``k = 0`` there is no propagation (``gyr[:, 0]`` and
+``dt[:, 0]`` are not used): the prior ``(q0, P0)`` is updated with measurement 0.
 
 Covariance transport: with ``transport_covariance=True`` the prediction is the exact first-order
 propagation of the local error, ``P ← Rᵀ P R + Q`` with ``R`` the rotation matrix of the gyro

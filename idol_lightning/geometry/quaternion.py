@@ -72,12 +72,17 @@ def quat_conj(q: torch.Tensor) -> torch.Tensor:
 @_numpy_compatible
 def quat_mul(q1: torch.Tensor, q2: torch.Tensor) -> torch.Tensor:
     """Hamilton product ``q1 ⊗ q2`` (broadcast over leading dimensions)."""
-    w1, v1 = q1[..., :1], q1[..., 1:]
-    w2, v2 = q2[..., :1], q2[..., 1:]
-    v1, v2 = torch.broadcast_tensors(v1, v2)
-    w = w1 * w2 - (v1 * v2).sum(-1, keepdim=True)
-    v = w1 * v2 + w2 * v1 + torch.linalg.cross(v1, v2, dim=-1)
-    return torch.cat([w, v], dim=-1)
+    w1, x1, y1, z1 = q1.unbind(-1)
+    w2, x2, y2, z2 = q2.unbind(-1)
+    return torch.stack(
+        [
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        ],
+        dim=-1,
+    )
 
 
 @_numpy_compatible
@@ -117,16 +122,19 @@ def quat_log(q: torch.Tensor) -> torch.Tensor:
     return ratio * v
 
 
+@_numpy_compatible
 def boxplus(q: torch.Tensor, delta: torch.Tensor) -> torch.Tensor:
     """``q ⊞ δ = q ⊗ exp(δ/2)``: perturb ``q`` by the rotation vector ``δ`` (rad, device frame)."""
     return quat_mul(q, quat_exp(delta * 0.5))
 
 
+@_numpy_compatible
 def boxminus(q1: torch.Tensor, q2: torch.Tensor) -> torch.Tensor:
     """``q1 ⊟ q2 = 2·log(q2⁻¹ ⊗ q1)``: the rotation vector (rad) taking ``q2`` to ``q1``."""
     return 2.0 * quat_log(quat_mul(quat_conj(q2), q1))
 
 
+@_numpy_compatible
 def angle_error(q1: torch.Tensor, q2: torch.Tensor) -> torch.Tensor:
     """Angular distance ``|q1 ⊟ q2|`` in rad, in ``[0, π]``."""
     return boxminus(q1, q2).norm(dim=-1)
@@ -138,6 +146,7 @@ def from_rotvec(v: torch.Tensor) -> torch.Tensor:
     return quat_exp(v * 0.5)
 
 
+@_numpy_compatible
 def to_rotvec(q: torch.Tensor) -> torch.Tensor:
     """Rotation vector (axis·angle, rad, angle ≤ π) of a unit quaternion."""
     return 2.0 * quat_log(q)

@@ -19,11 +19,13 @@ PARAMETERISATIONS = ("partial_correlation", "cholesky")
 
 
 def covariance_cholesky(raw: torch.Tensor, kind: str = "partial_correlation",
-                        min_log_sigma: float = -7.0, max_log_sigma: float = 2.0) -> torch.Tensor:
+                        min_log_sigma: float = -7.0, max_log_sigma: float = 2.0,
+                        max_correlation: float = 0.999) -> torch.Tensor:
     """Lower Cholesky factor ``(..., 3, 3)`` of the covariance from ``raw (..., 6)``.
 
     ``raw[..., :3]`` are log σ (clamped to ``[min_log_sigma, max_log_sigma]`` for stability);
-    ``raw[..., 3:]`` are the correlation parameters of ``kind``.
+    ``raw[..., 3:]`` are the correlation parameters of ``kind`` (partial correlations are bounded
+    by ``max_correlation`` so that Σ stays well conditioned in float32).
     """
     if kind not in PARAMETERISATIONS:
         raise ValueError(f"unknown covariance parameterisation {kind!r}; choose one of {PARAMETERISATIONS}")
@@ -38,7 +40,7 @@ def covariance_cholesky(raw: torch.Tensor, kind: str = "partial_correlation",
             torch.stack([b, c, sigma[..., 2]], -1),
         ]
         return torch.stack(rows, -2)
-    r12, r13, r23_1 = torch.tanh(raw[..., 3:]).unbind(-1)
+    r12, r13, r23_1 = (max_correlation * torch.tanh(raw[..., 3:])).unbind(-1)
     s13 = torch.sqrt(1.0 - r13**2)
     corr_chol = torch.stack(
         [
