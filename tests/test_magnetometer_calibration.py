@@ -56,6 +56,16 @@ def test_partial_coverage_half_sphere_still_fits():
     assert np.allclose(cal.offset, OFFSET, atol=0.2)
 
 
+def test_chunked_scatter_matches_one_chunk(monkeypatch):
+    import idol_lightning.calibration.magnetometer as magnetometer
+
+    raw, _ = raw_readings(random_quats(1000))
+    whole = fit_ellipsoid(raw)
+    monkeypatch.setattr(magnetometer, "_CHUNK", 37)
+    chunked = fit_ellipsoid(raw)
+    assert np.allclose(chunked.offset, whole.offset, atol=1e-9) and np.allclose(chunked.matrix, whole.matrix)
+
+
 def test_apply_numpy_and_torch_agree_batched():
     raw, _ = raw_readings(random_quats(500))
     cal = fit_ellipsoid(raw)
@@ -117,13 +127,14 @@ def make_trajectory(n: int, calibration) -> Trajectory:
     return Trajectory(t=t, acc=zeros, gyr=zeros, mag=raw, meta=meta)
 
 
-def test_calibration_samples_select_segment_and_stride():
+def test_calibration_samples_select_segment_and_drop_nan():
     with_cal = make_trajectory(400, (1.0, 2.0))
     without = make_trajectory(300, None)
     seg = calibration_samples([with_cal, without])
     assert np.array_equal(seg, with_cal.mag[100:201])
     assert len(calibration_samples([with_cal, without], "all")) == 700
-    assert len(calibration_samples([with_cal, without], "all", max_samples=100)) == 100
+    with_cal.mag[0] = np.nan
+    assert len(calibration_samples([with_cal, without], "all")) == 699  # non-finite rows dropped
     with pytest.raises(ValueError, match="no trajectory has a calibration segment"):
         calibration_samples([without])
     cal = fit_trajectories([with_cal, without], segment="all")

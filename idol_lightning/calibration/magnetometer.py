@@ -23,8 +23,8 @@ MIN_SAMPLES = 50
 # Smallest / largest eigenvalue of the samples' covariance below which they are treated as
 # lying in a plane (e.g. rotation about one axis only), where the ellipsoid is not determined.
 MIN_EIGEN_RATIO = 0.02
-# At most this many samples (evenly strided) enter a fit over whole trajectories.
-MAX_FIT_SAMPLES = 200_000
+# Rows of the design matrix formed at a time (bounds memory for hours of 100 Hz data).
+_CHUNK = 500_000
 
 
 @dataclass(frozen=True)
@@ -68,9 +68,9 @@ def fit_ellipsoid(samples, min_samples: int = MIN_SAMPLES,
 
     Least-squares fit of the general quadric ``yᵀAy + bᵀy + c = 0`` (unit-norm coefficients, the
     smallest eigenvector of the design scatter matrix) to the samples centred and scaled for
-    conditioning. Raises ``ValueError`` if there are too few finite samples, if they do not span
-    three dimensions (covariance eigenvalue ratio below ``min_eigen_ratio``), or if the fitted
-    quadric is not an ellipsoid.
+    conditioning. Raises ``ValueError`` on non-finite rows, on fewer than ``min_samples`` rows, on
+    samples that do not span three dimensions (covariance eigenvalue ratio below
+    ``min_eigen_ratio``) and when the fitted quadric is not an ellipsoid.
     """
     x = np.asarray(samples, dtype=float)
     if x.ndim != 2 or x.shape[1] != 3:
@@ -88,27 +88,33 @@ def fit_ellipsoid(samples, min_samples: int = MIN_SAMPLES,
             f"{np.round(eig, 3).tolist()} µT², ratio {eig[0] / eig[-1]:.2e} < {min_eigen_ratio}): rotate the "
             f"device about all axes; a rotation in one plane does not determine the soft iron")
     scale = float(np.sqrt(eig.sum()))
-    y = (x - mean) / scale
-    design = np.column_stack([y**2, 2 * y[:, 0] * y[:, 1], 2 * y[:, 0] * y[:, 2], 2 * y[:, 1] * y[:, 2],
-                              y, np.ones(len(y))])
-    theta = np.linalg.eigh(design.T @ design)[1][:, 0]
+    scatter = np.zeros((10, 10))
+    for start in range(0, len(x), _CHUNK):
+        y = (x[start : start + _CHUNK] - mean) / scale
+        design = np.column_stack([y**2, 2 * y[:, 0] * y[:, 1], 2 * y[:, 0] * y[:, 2], 2 * y[:, 1] * y[:, 2],
+                                  y, np.ones(len(y))])
+        scatter += design.T @ design
+    theta = np.linalg.eigh(scatter)[1][:, 0]
     a = np.array([[theta[0], theta[3], theta[4]], [theta[3], theta[1], theta[5]], [theta[4], theta[5], theta[2]]])
     b, c = theta[6:9], theta[9]
-    center = -0.5 * np.linalg.solve(a, b)
+    not_ellipsoid = ("magnetometer samples do not fit an ellipsoid (quadric eigenvalues {}); the data cover "
+                     "too few orientations or are not a rotation")
+    try:
+        center = -0.5 * np.linalg.solve(a, b)
+    except np.linalg.LinAlgError:
+        raise ValueError(not_ellipsoid.format(np.linalg.eigvalsh(a).round(4).tolist())) from None
     # (y − center)ᵀ A (y − center) = r, so M_y = A / r; an ellipsoid iff M_y is positive definite.
     m_y = a / (center @ a @ center - c)
     w_eig, w_vec = np.linalg.eigh(m_y)
     if w_eig[0] <= 0:
-        raise ValueError(f"magnetometer samples do not fit an ellipsoid (quadric eigenvalues "
-                         f"{w_eig.round(4).tolist()}); the data cover too few orientations or are not a rotation")
+        raise ValueError(not_ellipsoid.format(w_eig.round(4).tolist()))
     matrix = (w_vec * np.sqrt(w_eig)) @ w_vec.T / scale  # symmetric sqrt of M_x = M_y / scale²
     return MagCalibration(offset=mean + scale * center, matrix=matrix,
                           field_strength_uT=float(np.linalg.det(matrix) ** (-1.0 / 3.0)))
 
 
-def calibration_samples(trajectories: Iterable[Trajectory], segment: str = "calibration",
-                        max_samples: int = MAX_FIT_SAMPLES) -> np.ndarray:
-    """Raw magnetometer samples ``(M, 3)`` to fit on, evenly strided to at most ``max_samples``.
+def calibration_samples(trajectories: Iterable[Trajectory], segment: str = "calibration") -> np.ndarray:
+    """Finite raw magnetometer samples ``(M, 3)`` µT to fit on.
 
     ``segment="calibration"``: only the calibration rotations (``meta.calibration`` time spans);
     ``"all"``: every sample.
@@ -126,8 +132,7 @@ def calibration_samples(trajectories: Iterable[Trajectory], segment: str = "cali
         raise ValueError("no magnetometer samples to calibrate on: no trajectory has a calibration segment "
                          "(meta.calibration); use segment='all' to fit on whole trajectories")
     samples = np.concatenate(parts)
-    stride = max(1, -(-len(samples) // max_samples))
-    return samples[::stride]
+    return samples[np.isfinite(samples).all(axis=1)]
 
 
 def fit_trajectories(trajectories: Sequence[Trajectory], segment: str = "calibration",

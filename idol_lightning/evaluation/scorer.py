@@ -150,14 +150,15 @@ def score(trajectories: Sequence[Trajectory], pred_dir: Path, align: str = "none
     missing = [n for n in names if not prediction_path(pred_dir, n).is_file()]
     if missing and (not allow_missing or len(missing) == len(names)):
         raise FileNotFoundError(f"{pred_dir}: no prediction file for {len(missing)} of {len(names)} trajectories "
-                                f"(e.g. {', '.join(prediction_path(pred_dir, n).name for n in missing[:3])}; "
+                                f"(e.g. {', '.join(n + SUFFIX for n in missing[:3])}; "
                                 f"expected <pred_dir>/<trajectory name>{SUFFIX})")
     found = {p.relative_to(pred_dir).as_posix()[: -len(SUFFIX)] for p in pred_dir.rglob(f"*{SUFFIX}")}
     groups: dict[str, _Scores] = {ALL: _Scores(window_s, distance_m)}
     per_traj: dict[str, dict] = {}
+    skip = set(missing)
     for traj in trajectories:
         name = traj.meta.name
-        if name in missing:
+        if name in skip:
             continue
         group = group_of(traj.meta)
         targets = [_Scores(window_s, distance_m), groups[ALL]]
@@ -166,7 +167,8 @@ def score(trajectories: Sequence[Trajectory], pred_dir: Path, align: str = "none
         info = _score_one(traj, read_prediction(prediction_path(pred_dir, name)), align, targets)
         per_traj[name] = {"group": group, **info, **targets[0].summary()}
     group_results = {}
-    for key, scores in groups.items():
+    for key in [ALL, *sorted(set(groups) - {ALL})]:
+        scores = groups[key]
         members = [r for r in per_traj.values() if key == ALL or r["group"] == key]
         summary = {"trajectories": len(members), **scores.summary()}
         for metric in _TRAJ_MEAN_KEYS:
