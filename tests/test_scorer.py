@@ -5,6 +5,7 @@ import json
 import math
 import sys
 import types
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -214,6 +215,17 @@ def test_nan_ground_truth_and_mask_are_skipped(tmp_path):
     assert r["orient_rmse"] == pytest.approx(0.05, abs=1e-9) and r["orient_steps"] == 290
     assert r["ate"] == pytest.approx(0.5, abs=1e-9) and r["pos_steps"] == 290
     assert r["t_rte"] == pytest.approx(0.0, abs=1e-9) and r["d_rte"] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_read_only_trajectory_arrays(tmp_path):
+    traj = trajectory("a", n=300)
+    for array in (traj.t, traj.q_gt, traj.p_gt):
+        array.setflags(write=False)  # as arrays backed by Arrow buffers are
+    write_prediction(prediction_path(tmp_path, "a"), traj.t, pos=traj.p_gt, q=traj.q_gt)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r = score([traj], tmp_path, window_s=1.0)["trajectories"]["a"]
+    assert r["ate"] == 0.0 and r["orient_rmse"] < 1e-7
 
 
 def test_interpolated_predictions_and_partial_coverage(tmp_path):

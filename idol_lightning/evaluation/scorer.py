@@ -97,9 +97,9 @@ def _first(valid: np.ndarray) -> int:
 
 
 def _t(x: np.ndarray) -> torch.Tensor:
-    """float64 (or bool) tensor sharing nothing with the trajectory's views."""
+    """A float64 (or bool) copy: trajectory arrays may be read-only views."""
     x = np.asarray(x)
-    return torch.from_numpy(np.ascontiguousarray(x, dtype=bool if x.dtype == bool else np.float64))
+    return torch.tensor(x, dtype=torch.bool if x.dtype == bool else torch.float64)
 
 
 def _score_one(traj: Trajectory, pred: Prediction, align: str, targets: list[_Scores]) -> dict:

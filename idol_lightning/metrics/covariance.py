@@ -30,8 +30,9 @@ from idol_lightning.metrics.orientation import orientation_errors
 SIGMA_LEVELS = (1.0, 2.0, 3.0)
 
 
-def _tensor(x) -> torch.Tensor:
-    return torch.as_tensor(x, dtype=torch.float64) if isinstance(x, np.ndarray) else x
+def _tensor(x, dtype=torch.float64) -> torch.Tensor:
+    """numpy arrays become (copied) tensors of ``dtype``; tensors pass through."""
+    return torch.tensor(x, dtype=dtype) if isinstance(x, np.ndarray) else x
 
 
 def sigma_from_cov(cov) -> torch.Tensor:
@@ -57,7 +58,10 @@ def calibration_counts(errors, sigma, mask=None, levels: Sequence[float] = SIGMA
     errors, sigma = _tensor(errors).double(), _tensor(sigma).double()
     if errors.shape != sigma.shape:
         raise ValueError(f"errors {tuple(errors.shape)} and predicted sigmas {tuple(sigma.shape)} differ in shape")
-    valid = torch.ones_like(errors, dtype=torch.bool) if mask is None else torch.as_tensor(mask, device=errors.device).bool()
+    if mask is None:
+        valid = torch.ones_like(errors, dtype=torch.bool)
+    else:
+        valid = torch.as_tensor(_tensor(mask, torch.bool), device=errors.device).bool()
     if valid.shape != errors.shape:
         raise ValueError(f"mask {tuple(valid.shape)} does not match errors {tuple(errors.shape)}")
     k = torch.as_tensor(levels, dtype=torch.float64, device=errors.device)

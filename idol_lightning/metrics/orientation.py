@@ -19,14 +19,15 @@ from torchmetrics.utilities import dim_zero_cat
 from idol_lightning.geometry import angle_error, quat_conj, quat_mul
 
 
-def _tensor(x) -> torch.Tensor:
-    return torch.as_tensor(x, dtype=torch.float64) if isinstance(x, np.ndarray) else x
+def _tensor(x, dtype=torch.float64) -> torch.Tensor:
+    """numpy arrays become (copied) tensors of ``dtype``; tensors pass through."""
+    return torch.tensor(x, dtype=dtype) if isinstance(x, np.ndarray) else x
 
 
 def _check_mask(errors: torch.Tensor, mask) -> torch.Tensor:
     if mask is None:
         return torch.ones_like(errors, dtype=torch.bool)
-    mask = torch.as_tensor(mask, device=errors.device).bool()
+    mask = torch.as_tensor(_tensor(mask, torch.bool), device=errors.device).bool()
     if mask.shape != errors.shape:
         raise ValueError(f"mask {tuple(mask.shape)} does not match the orientations' leading shape {tuple(errors.shape)}")
     return mask

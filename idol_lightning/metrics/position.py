@@ -33,8 +33,9 @@ from idol_lightning.geometry import yaw_of
 _TIME_TOL_S = 1e-4
 
 
-def _tensor(x) -> torch.Tensor:
-    return torch.as_tensor(x, dtype=torch.float64) if isinstance(x, np.ndarray) else x
+def _tensor(x, dtype=torch.float64) -> torch.Tensor:
+    """numpy arrays become (copied) tensors of ``dtype``; tensors pass through."""
+    return torch.tensor(x, dtype=dtype) if isinstance(x, np.ndarray) else x
 
 
 def _check_positions(gt: torch.Tensor, est: torch.Tensor, mask) -> torch.Tensor:
@@ -45,7 +46,7 @@ def _check_positions(gt: torch.Tensor, est: torch.Tensor, mask) -> torch.Tensor:
         raise ValueError(f"positions must have shape (..., N, D) with D >= 2, got {tuple(gt.shape)}")
     if mask is None:
         return torch.ones(gt.shape[:-1], dtype=torch.bool, device=gt.device)
-    mask = torch.as_tensor(mask, device=gt.device).bool()
+    mask = torch.as_tensor(_tensor(mask, torch.bool), device=gt.device).bool()
     if mask.shape != gt.shape[:-1]:
         raise ValueError(f"mask {tuple(mask.shape)} does not match positions {tuple(gt.shape)}")
     return mask

@@ -28,6 +28,8 @@ class OrientNet(nn.Module):
     def __init__(self, hidden_size: int = 100, num_layers: int = 2, head_width: int = 100,
                  dropout: float = 0.0, covariance: str = "partial_correlation") -> None:
         super().__init__()
+        self.config = {"hidden_size": hidden_size, "num_layers": num_layers, "head_width": head_width,
+                       "dropout": dropout, "covariance": covariance}
         self.lstm = nn.LSTM(INPUT_SIZE, hidden_size, num_layers=num_layers, batch_first=True,
                             dropout=dropout if num_layers > 1 else 0.0)
         self.orientation_head = _head(hidden_size, head_width, 4)

@@ -22,10 +22,18 @@ class OrientationModule(L.LightningModule):
     network over whole trajectories (batch of one), so the reported RMSE is the paper's measure.
     """
 
-    def __init__(self, net: OrientNet, optimizer: Callable[..., torch.optim.Optimizer],
-                 scheduler: Optional[Callable[..., Any]] = None, burn_in: int = 0) -> None:
+    def __init__(self, net: Optional[OrientNet] = None,
+                 optimizer: Optional[Callable[..., torch.optim.Optimizer]] = None,
+                 scheduler: Optional[Callable[..., Any]] = None, burn_in: int = 0,
+                 net_config: Optional[dict] = None) -> None:
         super().__init__()
-        self.save_hyperparameters(logger=False, ignore=["net"])
+        if net is None:
+            if net_config is None:
+                raise ValueError("give either net or net_config")
+            net = OrientNet(**net_config)
+        # The network's own arguments go into the checkpoint, so load_from_checkpoint(path) needs no config.
+        self.save_hyperparameters({"net_config": net.config}, logger=False)
+        self.save_hyperparameters(logger=False, ignore=["net", "net_config"])
         self.net = net
         self.train_loss = MeanMetric()
         self.val_loss = MeanMetric()
@@ -71,6 +79,8 @@ class OrientationModule(L.LightningModule):
         self.test_calibration.reset()
 
     def configure_optimizers(self):
+        if self.hparams.optimizer is None:
+            raise ValueError("no optimizer configured (task.optimizer)")
         optimizer = self.hparams.optimizer(params=self.parameters())
         if self.hparams.scheduler is None:
             return optimizer
