@@ -57,8 +57,9 @@ def _evaluate(cfg: DictConfig, trainer: L.Trainer, module, datamodule, ckpt_path
     """Test (writes prediction files), then score them and write tables and figures."""
     output_dir = Path(cfg.paths.output_dir)
     trainer.test(module, datamodule=datamodule, ckpt_path=ckpt_path)
+    partial = bool(trainer.fast_dev_run) or trainer.limit_test_batches not in (1, 1.0)
     result = evaluate_predictions(datamodule.test_trajectories, output_dir / "predictions", output_dir,
-                                  title=cfg.task_name)
+                                  title=cfg.task_name, allow_missing=partial)
     for logger in trainer.loggers:
         if isinstance(logger, WandbLogger):
             logger.log_table("test/metrics", columns=list(result["table"][0].keys()) if result["table"] else [],

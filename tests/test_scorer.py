@@ -262,7 +262,7 @@ def test_missing_and_unmatched_predictions(tmp_path, dataset):
     for traj in (a, b):
         write_prediction(prediction_path(tmp_path, traj.meta.name), traj.t, q=traj.q_gt)
     write_prediction(prediction_path(tmp_path, "building9/known/1"), a.t, q=a.q_gt)
-    with pytest.raises(FileNotFoundError, match=r"no prediction file for 1 of 3 trajectories \(e.g. building2/unknown/7.feather"):
+    with pytest.raises(FileNotFoundError, match=r"for 1 of 3 trajectories \(e.g. building2/unknown/7.feather"):
         score(dataset, tmp_path)
     result = score(dataset, tmp_path, allow_missing=True)
     assert result["missing"] == ["building2/unknown/7"] and result["unmatched"] == ["building9/known/1"]

@@ -10,7 +10,7 @@ import pytest
 
 from idol_lightning.data.idol_layout import (
     ACC_SIGN_COREMOTION, ALL_COLUMNS, GT_ORIENT, GT_POS, METADATA_FILE, PHONE_ACC, PHONE_GYR, PHONE_MAG,
-    STANDARD_GRAVITY, TIMESTAMP,
+    R_STENCIL_PHONE, STANDARD_GRAVITY, TIMESTAMP,
 )
 from idol_lightning.data.simulator import SIMULATION_FILE, get_preset, realism_report, simulate_dataset
 from idol_lightning.data.simulator.buildings import heading_error, make_building
@@ -199,21 +199,22 @@ def test_magnetometer_minus_hard_iron_points_along_local_field(tiny):
         assert np.linalg.norm(record["hard_iron"]) > 100.0
 
 
-def test_walking_steps_at_subject_cadence(tiny):
-    """Vertical specific force during walking oscillates at the subject's step frequency."""
+def test_walking_has_a_step_rhythm(tiny):
+    """Vertical specific force while walking peaks at a human cadence (the subjects' 1.6–2.2 Hz,
+    modulated by their speed changes); standing still it has no such rhythm."""
     description = _description(tiny)
-    subjects = make_subjects(description["seed"])
     for name, record in description["recordings"].items():
         frame = pd.read_feather(tiny / f"{name}.feather")
         t = frame[TIMESTAMP].to_numpy(copy=True)
-        walk = (t > record["walking"][0] + 3.0) & (t < record["walking"][1] - 3.0)
         f = ACC_SIGN_COREMOTION * STANDARD_GRAVITY * frame[PHONE_ACC].to_numpy(copy=True)
-        vertical = quat_rotate(_phone_gt(frame), f)[walk, 2]
-        spectrum = np.abs(np.fft.rfft(vertical - vertical.mean()))
-        freqs = np.fft.rfftfreq(len(vertical), DT)
+        vertical = quat_rotate(_phone_gt(frame), f)[:, 2]
+        walk = vertical[(t > record["walking"][0] + 3.0) & (t < record["walking"][1] - 3.0)]
+        spectrum = np.abs(np.fft.rfft(walk - walk.mean()))
+        freqs = np.fft.rfftfreq(len(walk), DT)
         band = freqs > 0.5
-        peak = freqs[band][np.argmax(spectrum[band])]
-        assert abs(peak - subjects[record["subject"]].step_frequency) < 0.35, name
+        assert 1.3 < freqs[band][np.argmax(spectrum[band])] < 2.7, name
+        assert spectrum[band].max() > 10.0 * np.median(spectrum[band])
+        assert walk.std() > 5.0 * vertical[:100].std()  # the first second is standing still
 
 
 def test_buildings_differ_in_size_turns_and_field():
@@ -263,3 +264,9 @@ def test_bad_requests_fail_clearly(tmp_path):
         make_building(4)
     with pytest.raises(FileNotFoundError, match=SIMULATION_FILE):
         realism_report(tmp_path / "busy", tmp_path / "figs")
+
+
+def test_stencil_phone_rotation_matches_published_matrix():
+    q = stencil_phone_quaternion()
+    basis = np.eye(3)
+    np.testing.assert_allclose(quat_rotate(np.tile(q, (3, 1)), basis).T, R_STENCIL_PHONE, atol=1e-3)

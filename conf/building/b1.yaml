@@ -1,4 +1,4 @@
-# Building 1: train on its 'train' folder.
 # @package data
+# Building 1: train on its 'train' folder.
 buildings: [1]
 fit_splits: [train]

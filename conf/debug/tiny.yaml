@@ -1,5 +1,5 @@
-# The tiny simulator preset, two short epochs and CSV logging: a real run in well under a minute.
 # @package _global_
+# The tiny simulator preset, two short epochs and CSV logging: a real run in well under a minute.
 defaults:
   - override /logger: csv
 data:

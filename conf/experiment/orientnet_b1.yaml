@@ -1,6 +1,6 @@
+# @package _global_
 # OrientNet on (simulated) building 1: fit on train/, test on known subjects.
 #   python train.py +experiment=orientnet_b1
-# @package _global_
 defaults:
   - override /building: b1
   - override /subjects: known

@@ -1,6 +1,6 @@
+# @package _global_
 # Paper scale: the 20 h simulator preset (or data=idol data.root=...), 20 epochs, batch 64, on a GPU.
 #   python train.py +experiment=orientnet_paper trainer=gpu
-# @package _global_
 defaults:
   - override /building: b1
   - override /subjects: known

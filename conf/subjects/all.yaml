@@ -1,3 +1,3 @@
-# Test on both known and unknown subjects.
 # @package data
+# Test on both known and unknown subjects.
 test_splits: [known, unknown]

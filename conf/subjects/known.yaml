@@ -1,3 +1,3 @@
-# Test on subjects seen in training (the known/ folder).
 # @package data
+# Test on subjects seen in training (the known/ folder).
 test_splits: [known]

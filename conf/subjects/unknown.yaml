@@ -1,3 +1,3 @@
-# Test on subjects never seen in training (the unknown/ folder).
 # @package data
+# Test on subjects never seen in training (the unknown/ folder).
 test_splits: [unknown]

@@ -23,7 +23,13 @@ import numpy as np
 import torch
 
 from idol_lightning.data.trajectory import Trajectory, TrajectoryMeta
-from idol_lightning.evaluation.predictions import SUFFIX, Prediction, prediction_path, read_prediction, resample_prediction
+from idol_lightning.evaluation.predictions import (
+    SUFFIX,
+    Prediction,
+    prediction_path,
+    read_prediction,
+    resample_prediction,
+)
 from idol_lightning.metrics import (
     ATE,
     DRTE,
@@ -237,13 +243,15 @@ def write_report(result: dict, out_dir: Path) -> dict[str, Path]:
     paths["markdown"].write_text("\n".join(lines))
     if result["orientation_errors"]:
         paths["errors"] = out_dir / "orientation_errors.npz"
-        np.savez_compressed(paths["errors"], **{k.replace("/", "__"): v for k, v in result["orientation_errors"].items()})
+        arrays = {k.replace("/", "__"): v for k, v in result["orientation_errors"].items()}
+        np.savez_compressed(paths["errors"], **arrays)
     return paths
 
 
 def score_command(data_root: Path, pred_dir: Path, out_dir: Path, dataset: str = "idol", align: str = "none",
                   allow_missing: bool = False) -> dict:
-    """Read ``data_root`` with the dataset's reader, :func:`score` ``pred_dir`` and :func:`write_report` to ``out_dir``."""
+    """Read ``data_root`` with the dataset's reader, :func:`score` ``pred_dir`` and
+    :func:`write_report` to ``out_dir``; returns the result of :func:`score`."""
     if dataset not in READERS:
         raise ValueError(f"unknown dataset {dataset!r}; choose one of {sorted(READERS)}")
     module, function = READERS[dataset]

@@ -34,7 +34,7 @@ def _numpy_compatible(fn: Callable) -> Callable:
     def wrapper(*args, **kwargs):
         if not any(isinstance(a, np.ndarray) for a in args):
             return fn(*args, **kwargs)
-        targs = [torch.as_tensor(a, dtype=torch.float64) if isinstance(a, np.ndarray) else a for a in args]
+        targs = [torch.tensor(np.asarray(a, dtype=np.float64)) if isinstance(a, np.ndarray) else a for a in args]
         out = fn(*targs, **kwargs)
         if isinstance(out, tuple):
             return tuple(o.detach().cpu().numpy() for o in out)

@@ -29,7 +29,8 @@ def _check_mask(errors: torch.Tensor, mask) -> torch.Tensor:
         return torch.ones_like(errors, dtype=torch.bool)
     mask = torch.as_tensor(_tensor(mask, torch.bool), device=errors.device).bool()
     if mask.shape != errors.shape:
-        raise ValueError(f"mask {tuple(mask.shape)} does not match the orientations' leading shape {tuple(errors.shape)}")
+        raise ValueError(f"mask {tuple(mask.shape)} does not match the orientations' leading shape "
+                         f"{tuple(errors.shape)}")
     return mask
 
 
