@@ -11,6 +11,7 @@ from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.loggers import WandbLogger
 from omegaconf import DictConfig, OmegaConf
 
+from idol_lightning.config_schema import validate_config
 from idol_lightning.evaluation.report import evaluate_predictions
 from idol_lightning.utils.instantiate import instantiate_collection
 from idol_lightning.utils.run_metadata import write_run_metadata
@@ -70,7 +71,11 @@ def _evaluate(cfg: DictConfig, trainer: L.Trainer, module, datamodule, ckpt_path
 
 
 def train(cfg: DictConfig) -> dict[str, Any]:
-    """Fit the configured task; test the best checkpoint; return the headline metrics."""
+    """Fit the configured task; test the best checkpoint; return the headline metrics.
+
+    The config is checked first (:func:`validate_config`): unknown keys and wrong types fail here.
+    """
+    validate_config(cfg)
     L.seed_everything(cfg.seed, workers=True)
     output_dir = Path(cfg.paths.output_dir)
     datamodule, module, trainer = _build(cfg)
@@ -96,6 +101,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
 
 def evaluate(cfg: DictConfig) -> dict[str, Any]:
     """Evaluate ``cfg.ckpt_path`` on the configured test trajectories."""
+    validate_config(cfg)
     L.seed_everything(cfg.seed, workers=True)
     output_dir = Path(cfg.paths.output_dir)
     ckpt_path = resolve_ckpt_path(cfg.ckpt_path, output_dir, Path(cfg.paths.log_dir), "train")

@@ -1,3 +1,6 @@
+# Checkpoints: the best epoch (by val/orient_rmse) and last.ckpt. last.ckpt is rewritten at every
+# epoch end, every `last_checkpoint.every_n_train_steps` steps and on SIGTERM, atomically
+# (trainer plugin AtomicCheckpointIO); resume a killed run with ckpt_path=last.
 model_checkpoint:
   _target_: lightning.pytorch.callbacks.ModelCheckpoint
   dirpath: ${paths.output_dir}/checkpoints
@@ -8,6 +11,20 @@ model_checkpoint:
   save_top_k: 1
   auto_insert_metric_name: false
   every_n_epochs: 1
+  enable_version_counter: false   # two callbacks write last.ckpt: never divert to last-v1.ckpt
+last_checkpoint:
+  _target_: lightning.pytorch.callbacks.ModelCheckpoint
+  dirpath: ${paths.output_dir}/checkpoints
+  save_top_k: 0
+  save_last: true
+  every_n_train_steps: 50
+  enable_version_counter: false
+sigterm_checkpoint:
+  _target_: idol_lightning.utils.atomic_checkpoint.CheckpointOnSigterm
+  dirpath: ${paths.output_dir}/checkpoints
+deterministic_resume:   # data order and step RNG from (seed, epoch, batch): a resumed run ends as an uninterrupted one
+  _target_: idol_lightning.utils.resumable_sampler.DeterministicResume
+  seed: ${seed}
 finite_loss:
   _target_: idol_lightning.callbacks.FiniteLossGuard
 prediction_writer:

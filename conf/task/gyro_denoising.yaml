@@ -1,8 +1,8 @@
 # Train the Brossard et al. gyro denoiser on orientation increments (Huber, δ = 0.005 rad,
-# L_16 + ½ L_32). Paper: Adam, lr 0.01, weight decay 0.1; AdamW here so that the decay is
-# decoupled from the (tiny, ~1e-6) loss scale. Use with model=gyro_denoiser, and training windows
-# longer than the receptive field (data.window ≥ 1000 recommended; the default 400 sees mostly
-# padding).
+# (L_16 + ½ L_32) / δ²). Paper: Adam, lr 0.01, weight decay 0.1; AdamW here so that the decay is
+# decoupled from the loss scale (it shrinks C_ω towards I, see the model). Use with
+# model=gyro_denoiser, and training windows longer than the receptive field of 511 samples
+# (data.window ≥ 1000 recommended; the default 400 sees mostly padding).
 _target_: idol_lightning.modules.gyro_denoising_module.GyroDenoisingModule
 net: ${model}
 optimizer:

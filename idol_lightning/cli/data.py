@@ -29,10 +29,7 @@ def _validate(args: argparse.Namespace) -> int:
 
     summary = summarize_root(args.root, dataset=args.dataset)
     print_summary(summary, console=console)
-    if summary.errors:
-        console.print(f"[red]{len(summary.errors)} file(s) failed validation[/red]")
-        return 1
-    return 0
+    return 1 if summary.errors else 0
 
 
 def _realism(args: argparse.Namespace) -> int:

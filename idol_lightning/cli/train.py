@@ -1,19 +1,87 @@
-"""``idol-train`` / ``python train.py``: compose the config, train, test, print the headline numbers."""
+"""``idol-train`` / ``python train.py``: compose the config, train, test, print the headline numbers.
+
+Single runs: a config or data error ends the run with its message and exit status 2; SIGTERM
+(Lightning finishes the batch, ``last.ckpt`` is written) ends it with status 143, resumable with
+``ckpt_path=last``.
+
+Multiruns (``-m``, sweeps): a trial that raises is recorded as failed in its job folder
+(``FAILED`` with the traceback, ``status.json``) and returns the worst objective (+inf when
+minimising, -inf when maximising) so that the sweep goes on; finished trials write
+``status.json`` with their objective.
+"""
 from __future__ import annotations
 
+import json
+import logging
+import math
+import signal
+import sys
+import traceback
+from pathlib import Path
+from typing import Any
+
 import hydra
-from omegaconf import DictConfig
+from hydra.core.hydra_config import HydraConfig
+from hydra.types import RunMode
+from omegaconf import DictConfig, ListConfig
 
 from idol_lightning.cli import CONFIG_DIR
 from idol_lightning.cli.console import print_headline
 
+log = logging.getLogger(__name__)
+
+
+def _objective(cfg: DictConfig, metrics: dict[str, Any]) -> float | None:
+    """The value a sweeper optimises: ``metrics[cfg.optimized_metric]`` (default ``val/orient_rmse``)."""
+    value = metrics.get(cfg.get("optimized_metric") or "val/orient_rmse")
+    return float(value) if value is not None else None
+
+
+def _worst_objective() -> float:
+    """+inf, or -inf when the sweeper maximises (Optuna's ``direction``; the first one of several)."""
+    direction = HydraConfig.get().sweeper.get("direction", "minimize")
+    if isinstance(direction, ListConfig):
+        direction = direction[0] if len(direction) else "minimize"
+    return -math.inf if str(direction).lower().startswith("max") else math.inf
+
+
+def write_status(job_dir: Path, status: str, **fields: Any) -> None:
+    """Write ``<job_dir>/status.json`` (``{"status": ..., **fields}``)."""
+    job_dir.mkdir(parents=True, exist_ok=True)
+    (job_dir / "status.json").write_text(json.dumps({"status": status, **fields}, indent=2, default=str))
+
 
 @hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name="train")
 def main(cfg: DictConfig) -> float | None:
+    from lightning.pytorch.utilities.exceptions import SIGTERMException
+
+    from idol_lightning.config_schema import ConfigError
+    from idol_lightning.data.validation import DataError
     from idol_lightning.pipeline import train
 
-    metrics = train(cfg)
+    hydra_cfg = HydraConfig.get()
+    job_dir = Path(hydra_cfg.runtime.output_dir)
+    overrides = list(hydra_cfg.overrides.task)
+    try:
+        metrics = train(cfg)
+    except SIGTERMException:
+        log.warning("stopped by SIGTERM; continue with: python train.py %s ckpt_path=last hydra.run.dir=%s",
+                    " ".join(overrides), job_dir)
+        sys.exit(128 + signal.SIGTERM)
+    except Exception as err:
+        if hydra_cfg.mode != RunMode.MULTIRUN:
+            if isinstance(err, (ConfigError, DataError)):
+                log.error("%s", err)
+                sys.exit(2)
+            raise
+        trace = traceback.format_exc()
+        log.error("trial %s failed (%s: %s); the sweep goes on\n%s", hydra_cfg.job.num, type(err).__name__, err, trace)
+        (job_dir / "FAILED").write_text(trace)
+        worst = _worst_objective()
+        write_status(job_dir, "failed", error=f"{type(err).__name__}: {err}", overrides=overrides, objective=worst)
+        return worst
     print_headline("training finished", metrics)
-    # Returned for Hydra sweepers (Optuna minimises it).
-    value = metrics.get(cfg.get("optimized_metric", "val/orient_rmse"))
-    return float(value) if value is not None else None
+    objective = _objective(cfg, metrics)
+    if hydra_cfg.mode == RunMode.MULTIRUN:
+        write_status(job_dir, "completed", overrides=overrides, objective=objective)
+    return objective

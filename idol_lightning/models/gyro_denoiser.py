@@ -42,6 +42,10 @@ class GyroDenoiser(nn.Module):
                              f"dilations {list(dilations)} must be non-empty and of equal length")
         if correction_scale <= 0:
             raise ValueError(f"GyroDenoiser: correction_scale must be > 0 rad/s, got {correction_scale}")
+        # The constructor arguments, so that a checkpoint can rebuild the network (GyroDenoisingModule).
+        self.config = {"channels": [int(c) for c in channels], "kernel_sizes": [int(k) for k in kernel_sizes],
+                       "dilations": [int(d) for d in dilations], "dropout": float(dropout),
+                       "correction_scale": float(correction_scale), "bn_momentum": float(bn_momentum)}
         layers: list[nn.Module] = []
         c_in = INPUT_SIZE
         for c_out, k, d in zip(channels, kernel_sizes, dilations):
@@ -69,7 +73,8 @@ class GyroDenoiser(nn.Module):
     def fit_normalisation(self, imu: torch.Tensor) -> None:
         """Set the input normalisation from samples ``imu (M, 6)`` (the training set's valid steps)."""
         if imu.ndim != 2 or imu.shape[1] != INPUT_SIZE or len(imu) < 2:
-            raise ValueError(f"GyroDenoiser.fit_normalisation: need (M >= 2, {INPUT_SIZE}) samples, got {tuple(imu.shape)}")
+            raise ValueError(f"GyroDenoiser.fit_normalisation: need (M >= 2, {INPUT_SIZE}) samples, "
+                             f"got {tuple(imu.shape)}")
         imu = imu.to(self.input_mean)
         self.input_mean.copy_(imu.mean(0))
         self.input_std.copy_(imu.std(0).clamp_min(1e-6))
@@ -78,7 +83,8 @@ class GyroDenoiser(nn.Module):
     def correction(self, imu: torch.Tensor) -> torch.Tensor:
         """The net's additive correction ``δω (B, T, 3)`` rad/s from ``imu (B, T, 6)``; causal."""
         if imu.ndim != 3 or imu.shape[-1] != INPUT_SIZE:
-            raise ValueError(f"GyroDenoiser: input must be (B, T, {INPUT_SIZE}) [a (g), ω (rad/s)], got {tuple(imu.shape)}")
+            raise ValueError(f"GyroDenoiser: input must be (B, T, {INPUT_SIZE}) [a (g), ω (rad/s)], "
+                             f"got {tuple(imu.shape)}")
         z = ((imu - self.input_mean) / self.input_std).transpose(1, 2)  # (B, 6, T)
         pad = z[..., :1].expand(-1, -1, self.receptive_field - 1)
         h = self.body(torch.cat([pad, z], dim=-1))

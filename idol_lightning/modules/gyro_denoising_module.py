@@ -13,7 +13,9 @@ increments, so ``log₂ j`` sliding products give all ``Δ_{k,k+j}`` and one mor
 is exact (no prefix-product cancellation, unlike ``Q_k⁻¹ Q_{k+j}`` from a cumulative integration),
 costs ``O(T log j)``, and averages over all ``j`` phases instead of one. An increment is scored only
 when every step inside it is valid (``mask``). Means are over the scored increments and the three
-components, so the loss does not depend on window length or batch size.
+components, so the loss does not depend on window length or batch size. The loss is divided by
+``δ_H²`` (a constant, so the same minimiser): it is then O(1) where errors are O(δ_H), which keeps
+gradients far above Adam's ``ε = 1e-8`` and makes the logged values readable (raw it is ~1e-5).
 
 Validation and test integrate the corrected gyro open loop over the whole trajectory from the true
 orientation at its first valid step, and score it with ``OrientationRMSE`` (``val/orient_rmse``).
@@ -41,7 +43,7 @@ def _double(inc: torch.Tensor, valid: torch.Tensor, span: int) -> tuple[torch.Te
 
 def increment_loss(gyr: torch.Tensor, q: torch.Tensor, mask: torch.Tensor,
                    dt: Union[float, torch.Tensor], steps: int = 16, huber_delta: float = HUBER_DELTA) -> torch.Tensor:
-    """Brossard et al.'s loss ``L_j + ½ L_{2j}`` (``j = steps``) on orientation increments.
+    """Brossard et al.'s loss ``(L_j + ½ L_{2j}) / δ_H²`` (``j = steps``) on orientation increments.
 
     ``gyr (B, T, 3)`` corrected rates (rad/s, device frame), ``q (B, T, 4)`` ground truth
     (device → world), ``mask (B, T)`` valid steps, ``dt`` s: a scalar or ``(B, T)`` with
@@ -67,7 +69,7 @@ def increment_loss(gyr: torch.Tensor, q: torch.Tensor, mask: torch.Tensor,
         err = boxminus(truth, inc)
         huber = F.huber_loss(err, torch.zeros_like(err), reduction="none", delta=huber_delta).sum(-1)
         total = total + weight * (huber * valid).sum() / (3 * valid.sum().clamp_min(1))
-    return total
+    return total / huber_delta**2
 
 
 def integrate_from_truth(gyr: torch.Tensor, q_gt: torch.Tensor, mask: torch.Tensor, dt: torch.Tensor) -> torch.Tensor:
@@ -91,17 +93,26 @@ class GyroDenoisingModule(L.LightningModule):
     used (6-axis method, no magnetometer). ``rate_hz`` gives ``dt`` for training windows, which
     carry no timestamps. Before the first training step the net's input normalisation is fitted on
     up to ``normalisation_batches`` training batches (skipped when already fitted, e.g. on resume).
+    The network's arguments are saved with the hyperparameters (``net_config``), so
+    ``load_from_checkpoint(path)`` rebuilds it without a config.
     """
 
-    def __init__(self, net: GyroDenoiser, optimizer: Callable[..., torch.optim.Optimizer],
+    def __init__(self, net: Optional[GyroDenoiser] = None,
+                 optimizer: Optional[Callable[..., torch.optim.Optimizer]] = None,
                  scheduler: Optional[Callable[..., Any]] = None, increment_steps: int = 16,
-                 huber_delta: float = HUBER_DELTA, rate_hz: float = 100.0, normalisation_batches: int = 50) -> None:
+                 huber_delta: float = HUBER_DELTA, rate_hz: float = 100.0, normalisation_batches: int = 50,
+                 net_config: Optional[dict] = None) -> None:
         super().__init__()
         if increment_steps < 1 or increment_steps & (increment_steps - 1):
             raise ValueError(f"GyroDenoisingModule: increment_steps must be a power of two, got {increment_steps}")
         if rate_hz <= 0:
             raise ValueError(f"GyroDenoisingModule: rate_hz must be > 0, got {rate_hz}")
-        self.save_hyperparameters(logger=False, ignore=["net"])
+        if net is None:
+            if net_config is None:
+                raise ValueError("GyroDenoisingModule: give either net or net_config")
+            net = GyroDenoiser(**net_config)
+        self.save_hyperparameters(logger=False, ignore=["net", "net_config"])
+        self.hparams["net_config"] = net.config  # a second save_hyperparameters call would replace the first
         self.net = net
         self.train_loss = MeanMetric()
         self.val_loss = MeanMetric()
@@ -125,7 +136,8 @@ class GyroDenoisingModule(L.LightningModule):
 
     def _loss(self, batch: dict, gyr: torch.Tensor) -> torch.Tensor:
         dt = torch.diff(batch["t"], dim=1, prepend=batch["t"][:, :1]) if "t" in batch else 1.0 / self.hparams.rate_hz
-        return increment_loss(gyr, batch["q"], batch["mask"], dt, self.hparams.increment_steps, self.hparams.huber_delta)
+        hp = self.hparams
+        return increment_loss(gyr, batch["q"], batch["mask"], dt, hp.increment_steps, hp.huber_delta)
 
     def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
         loss = self._loss(batch, self(batch["x"]))
@@ -154,6 +166,8 @@ class GyroDenoisingModule(L.LightningModule):
         return {"name": batch["name"][0], "t": batch["t"][0], "q": q.detach()}
 
     def configure_optimizers(self):
+        if self.hparams.optimizer is None:
+            raise ValueError("GyroDenoisingModule: no optimizer configured (task.optimizer)")
         optimizer = self.hparams.optimizer(params=self.parameters())
         if self.hparams.scheduler is None:
             return optimizer

@@ -31,9 +31,11 @@ class OrientationModule(L.LightningModule):
             if net_config is None:
                 raise ValueError("give either net or net_config")
             net = OrientNet(**net_config)
-        # The network's own arguments go into the checkpoint, so load_from_checkpoint(path) needs no config.
-        self.save_hyperparameters({"net_config": net.config}, logger=False)
-        self.save_hyperparameters(logger=False, ignore=["net", "net_config"])
+        # Only plain values go into the checkpoint (it loads with torch's weights_only): the
+        # network's own arguments, so load_from_checkpoint(path) needs no config, and no optimizer.
+        self.save_hyperparameters(logger=False, ignore=["net", "net_config", "optimizer", "scheduler"])
+        self.hparams["net_config"] = net.config
+        self.optimizer_factory, self.scheduler_factory = optimizer, scheduler
         self.net = net
         self.train_loss = MeanMetric()
         self.val_loss = MeanMetric()
@@ -79,10 +81,10 @@ class OrientationModule(L.LightningModule):
         self.test_calibration.reset()
 
     def configure_optimizers(self):
-        if self.hparams.optimizer is None:
+        if self.optimizer_factory is None:
             raise ValueError("no optimizer configured (task.optimizer)")
-        optimizer = self.hparams.optimizer(params=self.parameters())
-        if self.hparams.scheduler is None:
+        optimizer = self.optimizer_factory(params=self.parameters())
+        if self.scheduler_factory is None:
             return optimizer
-        scheduler = self.hparams.scheduler(optimizer=optimizer)
+        scheduler = self.scheduler_factory(optimizer=optimizer)
         return {"optimizer": optimizer, "lr_scheduler": {"scheduler": scheduler, "monitor": "val/loss"}}

@@ -1,0 +1,60 @@
+# Orientation methods of Table 1 (DESIGN §4), run through one evaluation by
+# idol_lightning.evaluation.orientation_benchmark. Compose with `+methods=orientation`; each key is
+# the method's name in tables and prediction folders. Filter gains are the authors' defaults; tune
+# them here (e.g. methods.madgwick.params.gain=0.1).
+#
+# calibration (classical filters): auto = ellipsoid fit on the trajectory's own calibration
+# segment, else the OrientNet checkpoint's calibration (the model's own input; filled in when a
+# checkpoint is given), else a fit on the whole trajectory | checkpoint = always the model's |
+# none = the readings as they are. No baseline gets a worse calibration than the model.
+# checkpoint: null is filled per building by table1(); learned methods without one are skipped.
+api:
+  _target_: idol_lightning.evaluation.orientation_methods.ApiMethod
+gyro:
+  _target_: idol_lightning.evaluation.orientation_methods.GyroMethod
+madgwick:
+  _target_: idol_lightning.evaluation.orientation_methods.ClassicalMethod
+  filter: madgwick
+  calibration: auto
+  params:
+    gain: 0.041          # β (rad/s), Madgwick's MARG value
+mahony:
+  _target_: idol_lightning.evaluation.orientation_methods.ClassicalMethod
+  filter: mahony
+  calibration: auto
+  params:
+    k_p: 1.0             # proportional gain (1/s)
+    k_i: 0.3             # integral gain (gyro bias)
+vqf:
+  _target_: idol_lightning.evaluation.orientation_methods.ClassicalMethod
+  filter: vqf
+  calibration: auto
+  params:
+    offline: false       # the causal filter, as on a phone
+    tauAcc: 3.0          # s
+    tauMag: 9.0          # s
+    motionBiasEstEnabled: true
+    restBiasEstEnabled: true
+    magDistRejectionEnabled: true
+muse:
+  _target_: idol_lightning.evaluation.orientation_methods.ClassicalMethod
+  filter: muse
+  calibration: auto
+  params:
+    tau_mag: 1.0         # s, magnetometer correction while moving
+    tau_static: 0.2      # s, gravity + magnetometer correction at rest
+    static_window: 0.3   # s
+    static_acc_tol: 0.3  # m/s²
+    static_gyr_tol: 0.15 # rad/s
+    init_window: 0.1     # s
+    correction_rate_hz: 25.0
+brossard:
+  _target_: idol_lightning.evaluation.orientation_methods.BrossardMethod
+  checkpoint: null
+orientnet:
+  _target_: idol_lightning.evaluation.orientation_methods.OrientNetMethod
+  checkpoint: null
+orientnet_ekf:
+  _target_: idol_lightning.evaluation.orientation_methods.OrientNetEkfMethod
+  checkpoint: null
+  q_scale: 0.005         # EKF process noise Q = q_scale·I₃ (rad² per step, paper)

@@ -1,0 +1,367 @@
+"""Every orientation method of Table 1 behind one interface (DESIGN §4, §5).
+
+A method is a callable object ``method(traj) -> MethodOutput`` with a ``name`` and an ``align``
+mode that the benchmark passes to the scorer:
+
+- ``"start"``: the estimate lives in the method's own world frame (the phone's CoreMotion frame, a
+  filter's magnetic-north ENU frame) and is aligned once, by the initial orientation (never fitted
+  over the trajectory): API, Madgwick, Mahony, VQF, MUSE.
+- ``"none"``: the estimate is already in the ground truth's frame. Relative methods (gyro
+  integration, Brossard et al.) start from the true initial orientation; OrientNet and
+  OrientNet + EKF are absolute (trained to output the world frame) and must not be aligned.
+
+Magnetometer for the classical filters (``calibration`` of :class:`ClassicalMethod`): the filters
+assume a calibrated field, as a phone's OS would deliver it. Fairness rule: no baseline gets a
+worse calibration than OrientNet's (an ellipsoid fitted on the building's training data, stored in
+the checkpoint). The default ``"auto"`` takes, in order: an ellipsoid fitted on the trajectory's own
+calibration segment (``meta.calibration``; it sees this recording's hard iron, so it is at least as
+good as the model's); else the OrientNet checkpoint's calibration, when one is given (the model's
+own input); else a fit on the whole trajectory (which needs rotations about all axes: walking
+alone, mostly about the vertical, does not determine the ellipsoid, and then it fails with a clear
+error). ``"checkpoint"`` always uses the checkpoint's calibration; ``"none"`` passes the readings as
+they are (for data whose magnetometer is already calibrated).
+
+Methods are built from the Hydra node ``conf/methods/orientation.yaml`` by
+:func:`instantiate_methods`, which fills in checkpoints and skips learned methods that have none.
+"""
+from __future__ import annotations
+
+import functools
+import inspect
+import logging
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, ClassVar, Mapping, Optional, Union
+
+import hydra
+import numpy as np
+import vqf
+
+from idol_lightning.baselines.orientation import MuseParams, gyro_integration, madgwick, mahony, muse, vqf_filter
+from idol_lightning.baselines.orientation.brossard import brossard
+from idol_lightning.calibration.magnetometer import MagCalibration, calibration_samples, fit_ellipsoid
+from idol_lightning.data.trajectory import Trajectory
+from idol_lightning.metrics import align_orientation
+from idol_lightning.modules.gyro_denoising_module import GyroDenoisingModule
+
+log = logging.getLogger(__name__)
+
+ORIENTNET = "orientnet"  # checkpoint kind of OrientNet (and of its magnetometer calibration)
+BROSSARD = "brossard"  # checkpoint kind of the Brossard et al. gyro-denoising network
+CALIBRATION_POLICIES = ("auto", "checkpoint", "none")
+
+
+@dataclass
+class MethodOutput:
+    """One trajectory's estimate: ``q (N, 4)`` unit, device → the method's world frame, and the
+    orientation error covariance ``cov (N, 3, 3)`` rad² where the method predicts one."""
+
+    q: np.ndarray
+    cov: Optional[np.ndarray] = None
+
+
+class OrientationMethod(ABC):
+    """Base class: subclasses implement :meth:`estimate`; :meth:`__call__` checks and normalises."""
+
+    name: str = "method"
+    align: ClassVar[str] = "start"  # one of the scorer's ALIGN_MODES
+    # Kind of checkpoint the method needs (``ORIENTNET``, ``BROSSARD``), or None.
+    needs_checkpoint: ClassVar[Optional[str]] = None
+    # Kind of checkpoint the method uses when given one (filled in by ``instantiate_methods``).
+    uses_checkpoint: ClassVar[Optional[str]] = None
+
+    def __init__(self, name: Optional[str] = None) -> None:
+        if name is not None:
+            self.name = name
+
+    def unavailable(self, traj: Trajectory) -> Optional[str]:
+        """Why the method cannot run on ``traj`` (a missing input), or None."""
+        return None
+
+    @abstractmethod
+    def estimate(self, traj: Trajectory) -> MethodOutput:
+        """The method's raw output on ``traj`` (checked and normalised by :meth:`__call__`)."""
+
+    def __call__(self, traj: Trajectory) -> MethodOutput:
+        reason = self.unavailable(traj)
+        if reason is not None:
+            raise ValueError(f"{traj.meta.source}: method '{self.name}' cannot run: {reason}")
+        out = self.estimate(traj)
+        n = len(traj)
+        q = np.asarray(out.q, dtype=np.float64)
+        if q.shape != (n, 4) or not np.isfinite(q).all():
+            raise ValueError(f"{traj.meta.source}: method '{self.name}' returned orientations of shape {q.shape} "
+                             f"(expected ({n}, 4), all finite)")
+        cov = None if out.cov is None else np.asarray(out.cov, dtype=np.float64)
+        if cov is not None and (cov.shape != (n, 3, 3) or not np.isfinite(cov).all()):
+            raise ValueError(f"{traj.meta.source}: method '{self.name}' returned covariances of shape {cov.shape} "
+                             f"(expected ({n}, 3, 3), all finite)")
+        return MethodOutput(q=q / np.linalg.norm(q, axis=1, keepdims=True), cov=cov)
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(name={self.name!r}, align={self.align!r})"
+
+
+def _dt(traj: Trajectory) -> np.ndarray:
+    """``dt[k] = t_k − t_{k−1}`` (s), ``dt[0] = 0``."""
+    return np.diff(traj.t, prepend=traj.t[0])
+
+
+def _first_finite(q: np.ndarray) -> int:
+    return int(np.argmax(np.isfinite(q).all(axis=1)))
+
+
+def _from_true_start(traj: Trajectory, q_rel: np.ndarray) -> np.ndarray:
+    """Relative orientations ``q_rel`` re-expressed so they equal the ground truth at its first finite step."""
+    return align_orientation(q_rel, traj.q_gt, at=_first_finite(traj.q_gt))
+
+
+def _need_ground_truth(traj: Trajectory) -> Optional[str]:
+    if traj.q_gt is None or not np.isfinite(traj.q_gt).all(axis=1).any():
+        return "no finite ground-truth orientation to start from"
+    return None
+
+
+@functools.lru_cache(maxsize=4)
+def _orientnet_predictor(checkpoint: str):
+    from idol_lightning.inference import OrientationPredictor
+
+    return OrientationPredictor.from_checkpoint(checkpoint)
+
+
+# ----------------------------------------------------------------------------------- methods
+
+
+class ApiMethod(OrientationMethod):
+    """The phone's own estimate (CoreMotion), ``traj.q_api``, in its own reference frame."""
+
+    name = "api"
+    align = "start"
+
+    def unavailable(self, traj: Trajectory) -> Optional[str]:
+        return None if traj.q_api is not None else "the trajectory has no API orientation (q_api)"
+
+    def estimate(self, traj: Trajectory) -> MethodOutput:
+        return MethodOutput(q=traj.q_api)
+
+
+class GyroMethod(OrientationMethod):
+    """Raw gyro integration from the true initial orientation (dead reckoning)."""
+
+    name = "gyro"
+    align = "none"
+
+    def unavailable(self, traj: Trajectory) -> Optional[str]:
+        return _need_ground_truth(traj)
+
+    def estimate(self, traj: Trajectory) -> MethodOutput:
+        q_rel = gyro_integration(traj.gyr, np.array([1.0, 0.0, 0.0, 0.0]), _dt(traj))
+        return MethodOutput(q=_from_true_start(traj, q_rel))
+
+
+def _muse(acc, gyr, mag, rate_hz, **params):
+    return muse(acc, gyr, mag, rate_hz, MuseParams(**params))
+
+
+FILTERS: dict[str, Callable[..., np.ndarray]] = {"madgwick": madgwick, "mahony": mahony, "vqf": vqf_filter,
+                                                 "muse": _muse}
+
+
+def _filter_parameters(name: str) -> set[str]:
+    """Parameter names each filter accepts (so typos fail at construction)."""
+    if name == "vqf":
+        return {"offline", *vqf.VQF(0.01).params}
+    if name == "muse":
+        return set(inspect.signature(MuseParams).parameters)
+    return {p.name for p in inspect.signature(FILTERS[name]).parameters.values() if p.kind is p.KEYWORD_ONLY}
+
+
+class ClassicalMethod(OrientationMethod):
+    """A classical 9-axis filter (Madgwick, Mahony, VQF, MUSE) on the calibrated magnetometer.
+
+    ``filter``: one of :data:`FILTERS`; ``params``: the filter's parameters (authors' defaults when
+    left out; see ``conf/methods/orientation.yaml``); ``calibration``: one of
+    :data:`CALIBRATION_POLICIES` (module doc); ``checkpoint``: the OrientNet checkpoint whose
+    calibration ``"checkpoint"`` uses and ``"auto"`` falls back to. The filter runs at the
+    trajectory's median rate on the field in µT.
+    """
+
+    align = "start"
+    uses_checkpoint = ORIENTNET
+
+    def __init__(self, filter: str, params: Optional[Mapping[str, Any]] = None, calibration: str = "auto",
+                 checkpoint: Optional[str] = None, name: Optional[str] = None) -> None:
+        if filter not in FILTERS:
+            raise ValueError(f"ClassicalMethod: unknown filter {filter!r}; choose one of {sorted(FILTERS)}")
+        if calibration not in CALIBRATION_POLICIES:
+            raise ValueError(f"ClassicalMethod({filter}): calibration must be one of {CALIBRATION_POLICIES}, "
+                             f"got {calibration!r}")
+        if calibration == "checkpoint" and checkpoint is None:
+            raise ValueError(f"ClassicalMethod({filter}): calibration='checkpoint' needs an OrientNet checkpoint")
+        self.params = dict(params or {})
+        unknown = sorted(set(self.params) - _filter_parameters(filter))
+        if unknown:
+            raise ValueError(f"ClassicalMethod({filter}): unknown parameters {unknown}; "
+                             f"accepted: {sorted(_filter_parameters(filter))}")
+        if filter == "muse":
+            MuseParams(**self.params)  # validates the values now rather than on the first trajectory
+        self.filter, self.calibration = filter, calibration
+        self.checkpoint = None if checkpoint is None else str(checkpoint)
+        super().__init__(name if name is not None else filter)
+
+    def calibration_for(self, traj: Trajectory) -> Optional[MagCalibration]:
+        """The calibration the policy picks for ``traj`` (None for ``"none"``)."""
+        if self.calibration == "none":
+            return None
+        if self.calibration == "auto":
+            own = segment_calibration(traj)
+            if own is not None:
+                return own
+            if self.checkpoint is None:
+                return whole_trajectory_calibration(traj)
+        return _orientnet_predictor(self.checkpoint).calibration_for(traj)
+
+    def magnetometer(self, traj: Trajectory) -> np.ndarray:
+        """The field the filter gets, ``(N, 3)`` µT."""
+        cal = self.calibration_for(traj)
+        return traj.mag if cal is None else cal.field_strength_uT * np.asarray(cal.apply(traj.mag))
+
+    def estimate(self, traj: Trajectory) -> MethodOutput:
+        q = FILTERS[self.filter](traj.acc, traj.gyr, self.magnetometer(traj), traj.rate, **self.params)
+        return MethodOutput(q=q)
+
+
+def segment_calibration(traj: Trajectory) -> Optional[MagCalibration]:
+    """Ellipsoid fit on ``traj``'s calibration segment; None without one or when it does not determine the fit."""
+    if traj.meta.calibration is None:
+        return None
+    try:
+        return fit_ellipsoid(calibration_samples([traj], "calibration"))
+    except ValueError as err:
+        log.warning("%s: calibration segment %s unusable (%s)", traj.meta.source, traj.meta.calibration, err)
+        return None
+
+
+def whole_trajectory_calibration(traj: Trajectory) -> MagCalibration:
+    """Ellipsoid fit on every sample of ``traj``; raises a clear error when the motion does not determine it."""
+    try:
+        return fit_ellipsoid(calibration_samples([traj], "all"))
+    except ValueError as err:
+        raise ValueError(f"{traj.meta.source}: cannot calibrate the magnetometer on this trajectory, which has no "
+                         f"usable calibration segment ({err}); give the OrientNet checkpoint (its calibration "
+                         f"is used then) or calibration='none'") from err
+
+
+class OrientNetMethod(OrientationMethod):
+    """OrientNet alone, LSTM state carried through the trajectory: absolute orientation and Σ."""
+
+    name = "orientnet"
+    align = "none"
+    needs_checkpoint = ORIENTNET
+
+    def __init__(self, checkpoint: str, name: Optional[str] = None) -> None:
+        if not checkpoint:
+            raise ValueError(f"{type(self).__name__}: a checkpoint path is required")
+        self.checkpoint = str(checkpoint)
+        super().__init__(name)
+
+    @property
+    def predictor(self):
+        """The loaded checkpoint (``OrientationPredictor``), shared by methods on the same file."""
+        return _orientnet_predictor(self.checkpoint)
+
+    def estimate(self, traj: Trajectory) -> MethodOutput:
+        q, cov = self.predictor.orientnet(traj)
+        return MethodOutput(q=q, cov=cov)
+
+
+class OrientNetEkfMethod(OrientNetMethod):
+    """OrientNet fused with the gyro by the quaternion EKF (``Q = q_scale·I₃`` rad² per step)."""
+
+    name = "orientnet_ekf"
+
+    def __init__(self, checkpoint: str, q_scale: float = 0.005, name: Optional[str] = None) -> None:
+        if not q_scale >= 0:
+            raise ValueError(f"OrientNetEkfMethod: q_scale must be >= 0, got {q_scale}")
+        self.q_scale = float(q_scale)
+        super().__init__(checkpoint, name)
+
+    def estimate(self, traj: Trajectory) -> MethodOutput:
+        q, P = self.predictor.orientnet_ekf(traj, q_scale=self.q_scale)
+        return MethodOutput(q=q, cov=P)
+
+
+class BrossardMethod(OrientationMethod):
+    """Brossard et al. 2020: the learned gyro denoiser (``GyroDenoisingModule`` checkpoint), integrated
+    open loop (:func:`~idol_lightning.baselines.orientation.brossard.brossard`) from the true initial
+    orientation (at the ground truth's first finite step)."""
+
+    name = "brossard"
+    align = "none"
+    needs_checkpoint = BROSSARD
+
+    def __init__(self, checkpoint: str, name: Optional[str] = None) -> None:
+        if not checkpoint:
+            raise ValueError("BrossardMethod: a checkpoint path is required")
+        self.checkpoint = str(checkpoint)
+        super().__init__(name)
+
+    @functools.cached_property
+    def module(self) -> GyroDenoisingModule:
+        """The trained denoiser, loaded on first use (CPU)."""
+        return GyroDenoisingModule.load_from_checkpoint(self.checkpoint, map_location="cpu").eval()
+
+    def unavailable(self, traj: Trajectory) -> Optional[str]:
+        return _need_ground_truth(traj)
+
+    def estimate(self, traj: Trajectory) -> MethodOutput:
+        q_rel = brossard(self.module, traj.acc, traj.gyr, traj.rate, np.array([1.0, 0.0, 0.0, 0.0]))
+        return MethodOutput(q=_from_true_start(traj, q_rel))
+
+
+# ------------------------------------------------------------------------------ from config
+
+Checkpoints = Union[None, str, Path, Mapping[str, Union[str, Path]]]
+
+
+def _checkpoint_map(checkpoints: Checkpoints) -> dict[str, str]:
+    """``{kind: path}``; a bare path is the OrientNet checkpoint."""
+    if checkpoints is None:
+        return {}
+    if isinstance(checkpoints, (str, Path)):
+        return {ORIENTNET: str(checkpoints)}
+    unknown = sorted(set(checkpoints) - {ORIENTNET, BROSSARD})
+    if unknown:
+        raise ValueError(f"unknown checkpoint kinds {unknown}; use {ORIENTNET!r} and {BROSSARD!r}")
+    return {k: str(v) for k, v in checkpoints.items() if v is not None}
+
+
+def instantiate_methods(cfg: Mapping[str, Any], checkpoints: Checkpoints = None) -> list[OrientationMethod]:
+    """Methods from a ``methods`` config node ``{name: {_target_: ..., ...}}``, named by their keys.
+
+    A missing or ``checkpoint: null`` entry is filled from ``checkpoints`` (a path: the OrientNet
+    checkpoint; or ``{"orientnet": path, "brossard": path}``) for methods that use one. A method
+    that needs one (learned methods, classical filters with ``calibration: checkpoint``) is skipped
+    with a logged note when none is available; the classical filters' ``"auto"`` calibration falls
+    back to the OrientNet checkpoint when it is given.
+    """
+    available = _checkpoint_map(checkpoints)
+    methods: list[OrientationMethod] = []
+    for key, node in cfg.items():
+        if "_target_" not in node:
+            raise ValueError(f"methods.{key}: no _target_ (expected a class from {__name__})")
+        cls = hydra.utils.get_class(node["_target_"])
+        if not (isinstance(cls, type) and issubclass(cls, OrientationMethod)):
+            raise ValueError(f"methods.{key}: {node['_target_']} is not an OrientationMethod")
+        required = cls.needs_checkpoint or (ORIENTNET if node.get("calibration") == "checkpoint" else None)
+        overrides: dict[str, Any] = {"name": str(key)}
+        if node.get("checkpoint") is None:
+            if required is not None and required not in available:
+                log.info("methods.%s skipped: no %s checkpoint given", key, required)
+                continue
+            kind = required or cls.uses_checkpoint
+            if kind in available:
+                overrides["checkpoint"] = available[kind]
+        methods.append(hydra.utils.instantiate(node, **overrides, _convert_="all"))
+    return methods
