@@ -35,10 +35,11 @@ def _validate(args: argparse.Namespace) -> int:
 def _realism(args: argparse.Namespace) -> int:
     from idol_lightning.data.simulator import realism_report
 
-    numbers = {}
-    for building in (1, 2, 3):
-        numbers[f"building{building}"] = realism_report(args.root, args.out, building=building)
-    (args.out / "realism.json").write_text(json.dumps(numbers, indent=2, default=str))
+    numbers = realism_report(args.root, args.out, building=1)  # measures every building
+    for building in (2, 3):  # the per-building figures
+        numbers["figures"] += realism_report(args.root, args.out, building=building)["figures"]
+    numbers["figures"] = sorted(set(map(str, numbers["figures"])))
+    (args.out / "realism.json").write_text(json.dumps(numbers, indent=2))
     console.print(numbers)
     return 0
 
