@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import pandas as pd
+import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -34,17 +35,18 @@ def test_fast_dev_run_through_train_py(tiny_root, tmp_path):
 
 def test_train_then_eval_from_checkpoint(tiny_root, tmp_path):
     out = tmp_path / "train"
-    common = [f"data.root={tiny_root}", "data.batch_size=16", "logger=wandb"]
-    _run("train.py", [*common, "trainer.max_epochs=2", f"hydra.run.dir={out}"], tmp_path)
-    ckpt = out / "checkpoints" / "last.ckpt"
-    assert ckpt.is_file()
+    common = [f"data.root={tiny_root}", "data.batch_size=16"]
+    _run("train.py", [*common, "logger=wandb", "trainer.max_epochs=2", f"hydra.run.dir={out}"], tmp_path)
+    assert (out / "checkpoints" / "last.ckpt").is_file()
+    best = sorted((out / "checkpoints").glob("epoch_*.ckpt"))
+    assert len(best) == 1, "expected exactly one best checkpoint"
     assert list((out / "wandb").glob("offline-run-*")), "no offline W&B run was written"
-    train_metrics = json.loads((out / "metrics.json").read_text())
+    trained = json.loads((out / "metrics.json").read_text())["summary"]
 
     ev = tmp_path / "eval"
-    _run("eval.py", [*common[:1], "logger=csv", f"ckpt_path={ckpt}", f"hydra.run.dir={ev}"], tmp_path)
-    eval_metrics = json.loads((ev / "metrics.json").read_text())
-    # last.ckpt after 2 epochs may differ from the best checkpoint, so compare against the
-    # prediction files instead: eval must reproduce its own predictions from the checkpoint.
-    assert eval_metrics.keys() == train_metrics.keys()
+    _run("eval.py", [*common, "logger=csv", f"ckpt_path={best[0]}", f"hydra.run.dir={ev}"], tmp_path)
+    evaluated = json.loads((ev / "metrics.json").read_text())["summary"]
+    # The checkpoint restores weights and the magnetometer calibration: same numbers as the train run's test.
+    assert evaluated["orient_rmse"] == pytest.approx(trained["orient_rmse"], rel=1e-6)
+    assert evaluated["within_1sigma"] == pytest.approx(trained["within_1sigma"], rel=1e-6)
     assert (ev / "metrics.md").is_file()
