@@ -1,7 +1,7 @@
 """``idol-eval``: evaluate a checkpoint (Hydra config), or ``idol-eval score`` any method's predictions.
 
     idol-eval ckpt_path=outputs/train/runs/<run>/checkpoints/last.ckpt [data=... building=...]
-    idol-eval score --data DIR --pred DIR [--out DIR] [--dataset idol|broad]
+    idol-eval score --data DIR --pred DIR [--out DIR] [--dataset idol|broad] [--align start] [--allow-missing]
 """
 from __future__ import annotations
 
@@ -30,10 +30,15 @@ def score_main(argv: list[str]) -> int:
     parser.add_argument("--pred", required=True, type=Path, help="folder of <trajectory name>.feather predictions")
     parser.add_argument("--out", type=Path, default=None, help="where metrics.json / metrics.md go (default: --pred)")
     parser.add_argument("--dataset", choices=["idol", "broad"], default="idol")
+    parser.add_argument("--align", choices=["none", "start", "start_yaw"], default="none",
+                        help="align estimates in another frame once, at the first scored step")
+    parser.add_argument("--allow-missing", action="store_true",
+                        help="score only the trajectories that have a prediction file")
     args = parser.parse_args(argv)
     from idol_lightning.evaluation.scorer import score_command
 
-    result = score_command(args.data, args.pred, args.out or args.pred, dataset=args.dataset)
+    result = score_command(args.data, args.pred, args.out or args.pred, dataset=args.dataset,
+                           align=args.align, allow_missing=args.allow_missing)
     print_headline("scored", result.get("summary", result))
     return 0
 

@@ -1,0 +1,203 @@
+"""Table 1 from training runs: two tiny multiruns through train.py, then ``idol-eval table1`` end to end;
+run discovery, labels, checkpoint choice and BROAD handling on prepared run folders."""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from omegaconf import OmegaConf
+
+from conftest import compose
+from idol_lightning.calibration.magnetometer import fit_ellipsoid
+from idol_lightning.cli.table1 import (
+    BROAD_LABEL,
+    best_checkpoint,
+    build_table1,
+    find_runs,
+    load_methods_config,
+    run_label,
+    table1_main,
+)
+from idol_lightning.data.broad_reader import BROAD_ATTRIBUTION, read_broad_root
+from test_orientation_methods import save_checkpoint
+
+REPO = Path(__file__).resolve().parents[1]
+BROAD = REPO.parent / "shared" / "data" / "broad"
+ALL_METHODS = ["api", "gyro", "madgwick", "mahony", "vqf", "muse", "brossard", "orientnet", "orientnet_ekf"]
+LEARNED = ["brossard", "orientnet", "orientnet_ekf"]
+BUILDINGS = ["building1", "building2"]
+
+
+def _multirun(overrides: list[str], cwd: Path) -> None:
+    env = {**os.environ, "WANDB_MODE": "disabled", "IDOL_ROOT": str(cwd), "PYTHONHASHSEED": "0"}
+    proc = subprocess.run([sys.executable, str(REPO / "train.py"), "-m", *overrides], cwd=cwd, env=env,
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-5000:]
+
+
+def _read_csv(path: Path) -> dict[str, dict[str, str]]:
+    with path.open() as f:
+        return {row.pop(next(iter(row))): row for row in csv.DictReader(f)}
+
+
+@pytest.fixture(scope="module")
+def sweeps(tiny_root, tmp_path_factory):
+    """Tiny OrientNet and Brossard multiruns over buildings 1 and 2 (tested on their unknown/ subjects:
+    tiny building 2 has a single known/ recording, all of it needed to fit)."""
+    base = tmp_path_factory.mktemp("table1")
+    common = [f"data.root={tiny_root}", "building=b1,b2", "subjects=unknown", "trainer.max_epochs=1",
+              "data.batch_size=8", "logger=csv", "~callbacks.progress_bar", "~callbacks.model_summary"]
+    _multirun(["+experiment=table1_orientnet", *common, "model.hidden_size=8", "model.head_width=8",
+               f"hydra.sweep.dir={base / 'orientnet'}"], base)
+    _multirun(["+experiment=table1_brossard", *common, "data.window=1000", "data.stride=1000",
+               "model.channels=[4,4,4,4]", "task.normalisation_batches=2", f"hydra.sweep.dir={base / 'brossard'}"],
+              base)
+    return base
+
+
+@pytest.fixture(scope="module")
+def table(sweeps):
+    out = sweeps / "table"
+    assert table1_main(["--orientnet-runs", str(sweeps / "orientnet"), "--brossard-runs", str(sweeps / "brossard"),
+                        "--out", str(out), "--cross-building"]) == 0
+    return out
+
+
+def test_multiruns_write_one_run_folder_per_building(sweeps):
+    for kind, n in (("orientnet", 2), ("brossard", 2)):
+        runs, notes = find_runs([sweeps / kind], kind)
+        assert sorted(r.label for r in runs) == BUILDINGS and not notes
+        assert all(r.checkpoint.name.startswith("epoch_") for r in runs)
+
+
+def test_table1_has_a_row_per_method_and_a_finite_column_per_building(table):
+    rows = _read_csv(table / "table1.csv")
+    assert list(rows) == ALL_METHODS
+    for method, row in rows.items():
+        for building in BUILDINGS:
+            assert math.isfinite(float(row[building])) and float(row[building]) >= 0, (method, building)
+        assert math.isfinite(float(row["all"]))
+    for method in ("orientnet", "orientnet_ekf"):  # predicted covariances give the σ shares
+        shares = [float(rows[method][f"within_{k}sigma"]) for k in (1, 2, 3)]
+        assert 0 <= shares[0] <= shares[1] <= shares[2] <= 1
+    assert rows["api"]["within_1sigma"] == ""
+    md = (table / "table1.md").read_text()
+    assert "| building1 | building2 |" in md and "checkpoints orientnet" in md
+    for building in BUILDINGS:
+        assert (table / building / "table1.md").is_file()
+        assert (table / building / "orientation_error_cdf.png").is_file()
+    assert (table / "orientation_error_cdf.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_cross_building_table(table):
+    rows = _read_csv(table / "cross_building.csv")
+    table1_rows = _read_csv(table / "table1.csv")
+    for method in LEARNED:
+        for train in BUILDINGS:
+            row = rows[f"{method}, trained in {train}"]
+            assert all(math.isfinite(float(row[test])) for test in BUILDINGS), (method, train)
+            assert float(row[train]) == pytest.approx(float(table1_rows[method][train]))  # the diagonal
+        off = rows[f"{method}, trained in building1"]["building2"]
+        assert (table / "cross_building" / "building1_on_building2" / "predictions" / method).is_dir(), off
+    for method in ("madgwick", "vqf", "muse"):
+        ref = rows[f"{method} (untrained, reference)"]
+        assert [float(ref[b]) for b in BUILDINGS] == pytest.approx([float(table1_rows[method][b]) for b in BUILDINGS])
+    assert list(rows)[:6] == [f"{m}, trained in {b}" for m in LEARNED for b in BUILDINGS]
+
+
+# ------------------------------------------------------------------- prepared run folders
+
+
+def _fake_run(folder: Path, overrides: list[str], checkpoint_src: Path | None = None) -> Path:
+    """A run folder as train.py leaves it: resolved config.yaml, run_metadata.json, checkpoints/."""
+    cfg = compose("train", overrides, folder)
+    OmegaConf.resolve(cfg)
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "config.yaml").write_text(OmegaConf.to_yaml(cfg))
+    (folder / "run_metadata.json").write_text(json.dumps({"seed": 42}))
+    if checkpoint_src is not None:
+        (folder / "checkpoints").mkdir()
+        (folder / "checkpoints" / "last.ckpt").write_bytes(checkpoint_src.read_bytes())
+    return folder
+
+
+def test_run_label():
+    assert run_label({"dataset": "idol", "buildings": [2]}) == "building2"
+    assert run_label({"dataset": "idol", "buildings": [1, 3]}) == "building1+3"
+    assert run_label({"dataset": "broad", "buildings": [None]}) == BROAD_LABEL
+    assert run_label({"dataset": "broad", "buildings": [1]}) == BROAD_LABEL  # the building group's default leaks in
+
+
+def test_best_checkpoint_is_the_newest_epoch_file_else_last(tmp_path):
+    ckpt = tmp_path / "checkpoints"
+    ckpt.mkdir()
+    with pytest.raises(FileNotFoundError, match="no checkpoint"):
+        best_checkpoint(tmp_path)
+    (ckpt / "last.ckpt").write_bytes(b"x")
+    assert best_checkpoint(tmp_path).name == "last.ckpt"
+    for i, name in enumerate(["epoch_007.ckpt", "epoch_002.ckpt"]):  # epoch_002: a later run in the same folder
+        (ckpt / name).write_bytes(b"x")
+        os.utime(ckpt / name, (time.time() + i, time.time() + i))
+    assert best_checkpoint(tmp_path).name == "epoch_002.ckpt"
+
+
+def test_find_runs_skips_failed_and_rejects_wrong_kind_or_duplicates(tmp_path):
+    ckpt = tmp_path / "src.ckpt"
+    ckpt.write_bytes(b"x")
+    sweep = tmp_path / "sweep"
+    _fake_run(sweep / "0", ["+experiment=table1_orientnet", "building=b1"], ckpt)
+    failed = _fake_run(sweep / "1", ["+experiment=table1_orientnet", "building=b2"], ckpt)
+    (failed / "FAILED").write_text("Traceback ...")
+    _fake_run(sweep / "2", ["+experiment=table1_orientnet", "building=b3"])  # killed before its first checkpoint
+    (sweep / "0" / "wandb" / "files").mkdir(parents=True)
+    (sweep / "0" / "wandb" / "files" / "config.yaml").write_text("{}")  # not a run folder
+    runs, notes = find_runs([sweep], "orientnet")
+    assert [r.label for r in runs] == ["building1"]
+    assert len(notes) == 2 and "failed" in notes[0] and "no checkpoint" in notes[1]
+    with pytest.raises(ValueError, match="trained orientnet"):
+        find_runs([sweep], "brossard")
+    _fake_run(tmp_path / "again", ["+experiment=table1_orientnet", "building=b1"], ckpt)
+    with pytest.raises(ValueError, match="several orientnet runs for \\['building1'\\]"):
+        find_runs([sweep, tmp_path / "again"], "orientnet")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(FileNotFoundError, match="no run folder"):
+        find_runs([tmp_path / "empty"], "orientnet")
+
+
+def test_runs_of_one_building_must_test_on_the_same_data(tmp_path, tiny_root):
+    ckpt = tmp_path / "src.ckpt"
+    ckpt.write_bytes(b"x")
+    _fake_run(tmp_path / "on", ["+experiment=table1_orientnet", f"data.root={tiny_root}"], ckpt)
+    _fake_run(tmp_path / "br", ["+experiment=table1_brossard", f"data.root={tiny_root}", "subjects=unknown"], ckpt)
+    with pytest.raises(ValueError, match="data.test_splits differ"):
+        build_table1([tmp_path / "on"], [tmp_path / "br"], tmp_path / "out",
+                     methods_cfg=load_methods_config(only=["gyro"]))
+
+
+def test_load_methods_config_subset_and_typo():
+    assert list(load_methods_config(only=["vqf", "api"])) == ["api", "vqf"]
+    with pytest.raises(ValueError, match="no methods \\['vqff'\\]"):
+        load_methods_config(only=["vqff"])
+
+
+@pytest.mark.skipif(not BROAD.is_dir(), reason="BROAD data not available")
+def test_broad_run_is_labelled_broad_with_attribution_and_no_api(tmp_path):
+    fit = read_broad_root(BROAD, trials=["02"])
+    samples = np.concatenate([t.mag for t in fit])
+    ckpt = save_checkpoint(tmp_path / "orientnet.ckpt", fit_ellipsoid(samples[np.isfinite(samples).all(axis=1)]))
+    run = _fake_run(tmp_path / "broad_run", ["+experiment=orientnet_broad", "data.fit_trials=[\"02\"]",
+                                             "data.test_trials=[\"05\"]"], ckpt)
+    result = build_table1([run], [], tmp_path / "out",
+                          methods_cfg=load_methods_config(only=["api", "madgwick", "orientnet_ekf"]))
+    assert list(result["rows"]) == ["madgwick", "orientnet_ekf"]
+    assert all(math.isfinite(r[BROAD_LABEL]) for r in result["rows"].values())
+    md = (tmp_path / "out" / "table1.md").read_text()
+    assert "| BROAD |" in md and BROAD_ATTRIBUTION in md and "api in BROAD" in md
