@@ -1,4 +1,5 @@
-"""IDOL's orientation EKF: exactness, fusion gain, consistency, gradients, batching, streaming."""
+"""IDOL's orientation EKF: exactness, fusion gain, consistency, gradients, batching, streaming, and
+the fast (no-gradient, CPU) path against the differentiable reference."""
 import math
 
 import pytest
@@ -6,8 +7,27 @@ import torch
 
 from idol_lightning import geometry as G
 from idol_lightning.filters import OrientationEKF
+from idol_lightning.filters import orientation_ekf as ekf_module
 
 DT = 0.01
+PATHS = ("fast", "reference")
+
+
+@pytest.fixture(autouse=True, scope="module")
+def one_torch_thread():
+    """The reference path is many tiny torch calls: on a loaded 2-core machine extra threads only wait."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+def run(ekf: OrientationEKF, path: str, gyr, dt, meas_q, meas_R, q0=None, P0=None, update_mask=None):
+    """``ekf.forward`` through the chosen implementation."""
+    dt = torch.as_tensor(dt, dtype=gyr.dtype)
+    mask = None if update_mask is None else update_mask.to(torch.bool)
+    impl = ekf._forward_fast if path == "fast" else ekf._forward_reference
+    return impl(gyr, dt, meas_q, meas_R, q0, P0, mask)
 
 
 def _truth(B: int, N: int, seed: int, dtype=torch.float64):
@@ -42,7 +62,8 @@ def _rms_angle(a, b):
     return G.boxminus(a, b).norm(dim=-1).pow(2).mean().sqrt().item()
 
 
-def test_constant_rate_with_perfect_measurements_stays_exact():
+@pytest.mark.parametrize("path", PATHS)
+def test_constant_rate_with_perfect_measurements_stays_exact(path):
     B, N = 2, 500
     omega = torch.tensor([[0.7, -0.4, 1.1], [0.0, 0.0, -2.0]], dtype=torch.float64)
     gyr = omega[:, None].expand(B, N, 3)
@@ -51,7 +72,7 @@ def test_constant_rate_with_perfect_measurements_stays_exact():
     truth = G.quat_mul(q0[:, None], G.from_rotvec(omega[:, None] * DT * k))
     R = 1e-4 * torch.eye(3, dtype=torch.float64).expand(B, N, 3, 3)
     for transport in (False, True):
-        q, P = OrientationEKF(transport_covariance=transport)(gyr, DT, truth, R)
+        q, P = run(OrientationEKF(transport_covariance=transport), path, gyr, DT, truth, R)
         assert G.boxminus(q, truth).norm(dim=-1).max() < 1e-5
         assert torch.allclose(q.norm(dim=-1), torch.ones(B, N, dtype=torch.float64), atol=1e-9)
         assert (torch.linalg.eigvalsh(P) > 0).all()
@@ -120,7 +141,8 @@ def test_batch_equals_separate_runs_and_streaming_steps():
     torch.testing.assert_close(Px[0], P[0, -1], rtol=0, atol=1e-12)
 
 
-def test_masked_steps_are_pure_gyro_propagation_and_ignore_nan_measurements():
+@pytest.mark.parametrize("path", PATHS)
+def test_masked_steps_are_pure_gyro_propagation_and_ignore_nan_measurements(path):
     B, N = 1, 60
     gyr, truth, gen = _truth(B, N, seed=5)
     R = 0.01 * torch.eye(3, dtype=torch.float64).expand(B, N, 3, 3).clone()
@@ -132,7 +154,7 @@ def test_masked_steps_are_pure_gyro_propagation_and_ignore_nan_measurements():
     q_scale = 1e-4
     P0 = torch.diag(torch.tensor([0.04, 0.01, 0.09], dtype=torch.float64))[None]
     ekf = OrientationEKF(q_scale=q_scale, transport_covariance=True)
-    q, P = ekf(gyr, DT, meas, R, q0=truth[:, 0], P0=P0, update_mask=mask)
+    q, P = run(ekf, path, gyr, DT, meas, R, q0=truth[:, 0], P0=P0, update_mask=mask)
     assert torch.isfinite(q).all() and torch.isfinite(P).all()
     assert G.boxminus(q, truth).norm(dim=-1).max() < 1e-9  # exact gyro, exact start
     # Covariance transported through the composed increments: P_N = Cᵀ P_0 C + Σ_k C_kᵀ Q C_k.
@@ -154,3 +176,95 @@ def test_bad_shapes_raise_clear_errors():
         ekf(gyr, torch.full((2, 4), 0.01), q, R)
     with pytest.raises(ValueError, match="q_scale"):
         OrientationEKF(q_scale=-1.0)
+
+
+def _random_problem(B: int, N: int, seed: int, dtype=torch.float64):
+    """Noisy, biased gyro; measurements with a different random covariance at every step; jittered dt."""
+    gyr, truth, gen = _truth(B, N, seed)
+    gyr_meas = gyr + 0.02 + 0.05 * torch.randn(gyr.shape, generator=gen, dtype=torch.float64)
+    A = 0.2 * torch.randn(B, N, 3, 3, generator=gen, dtype=torch.float64)
+    R = A @ A.transpose(-1, -2) + 1e-3 * torch.eye(3, dtype=torch.float64)
+    meas = G.boxplus(truth, (torch.linalg.cholesky(R) @ torch.randn(B, N, 3, 1, generator=gen, dtype=torch.float64))[..., 0])
+    dt = DT * (1 + 0.2 * torch.rand(B, N, generator=gen, dtype=torch.float64))
+    mask = torch.rand(B, N, generator=gen) > 0.1
+    return [t.to(dtype) for t in (gyr_meas, dt, meas, R)] + [mask]
+
+
+@pytest.mark.parametrize("B", [2, 12])  # Python-float recursion / numpy recursion
+@pytest.mark.parametrize("transport", [False, True])
+def test_fast_path_equals_reference_in_float64(B, transport, monkeypatch):
+    assert (B >= ekf_module._NUMPY_MIN_BATCH) == (B == 12)
+    monkeypatch.setattr(ekf_module, "_BLOCK", 97)  # several blocks: the state is carried across them
+    gyr, dt, meas, R, mask = _random_problem(B, 300, seed=10 + B)
+    gen = torch.Generator().manual_seed(B)
+    q0 = G.from_rotvec(torch.randn(B, 3, generator=gen, dtype=torch.float64))
+    P0 = _random_spd(B, [0.3, 0.5, 0.9], gen)
+    ekf = OrientationEKF(q_scale=2e-3, transport_covariance=transport)
+    for kwargs in ({}, {"q0": q0, "P0": P0, "update_mask": mask}):
+        q_ref, P_ref = run(ekf, "reference", gyr, dt, meas, R, **kwargs)
+        q, P = run(ekf, "fast", gyr, dt, meas, R, **kwargs)
+        assert q.dtype == P.dtype == torch.float64
+        assert G.angle_error(q, q_ref).max() < 1e-12
+        torch.testing.assert_close(P, P_ref, rtol=1e-10, atol=1e-14)
+        assert torch.equal(P, P.transpose(-1, -2))
+
+
+def test_fast_path_is_within_1e6_rad_of_the_float32_reference_over_a_long_sequence():
+    """Float32 batched (numpy recursion) and batch-1 streaming (chunks through forward, and single
+    steps) against the float32 reference; the difference is the reference's own float32 rounding."""
+    B, N = 12, 3000
+    gyr, dt, meas, R, mask = _random_problem(B, N, seed=20, dtype=torch.float32)
+    ekf = OrientationEKF()
+    q_ref, P_ref = run(ekf, "reference", gyr, dt, meas, R, update_mask=mask)
+    q, P = run(ekf, "fast", gyr, dt, meas, R, update_mask=mask)
+    assert q.dtype == P.dtype == torch.float32
+    assert G.angle_error(q.double(), q_ref.double()).max() < 1e-6
+    scale = P_ref.double().abs().amax(dim=(-1, -2), keepdim=True)
+    assert ((P.double() - P_ref.double()).abs() / scale).max() < 1e-5
+
+    # Streaming trajectory 0 in 1 s chunks: each chunk starts from the previous state, propagated by
+    # its first gyro sample (a masked leading sample makes forward do exactly that).
+    one = [t[:1] for t in (gyr, dt, meas, R, mask)]
+    x, Px = ekf.initial_state(meas[:1, 0])
+    chunks_q, chunks_P = [], []
+    with torch.no_grad():
+        for start in range(0, N, 100):
+            g, d, m, r, u = (t[:, max(start - 1, 0):start + 100] for t in one)
+            if start == 0:
+                qc, Pc = ekf(g, d, m, r, q0=x, P0=Px, update_mask=u)
+            else:
+                u = u.clone()
+                u[:, 0] = False
+                qc, Pc = ekf(g, d, m, r, q0=x, P0=Px, update_mask=u)
+                qc, Pc = qc[:, 1:], Pc[:, 1:]
+            x, Px = qc[:, -1], Pc[:, -1]
+            chunks_q.append(qc)
+            chunks_P.append(Pc)
+    assert G.angle_error(torch.cat(chunks_q, 1).double(), q_ref[:1].double()).max() < 1e-6
+
+    # Single streaming steps.
+    x, Px = ekf.initial_state(meas[:1, 0])
+    x, Px = ekf.update(x, Px, meas[:1, 0], R[:1, 0])
+    err = []
+    with torch.no_grad():
+        for k in range(1, N):
+            x, Px = ekf.step(x, Px, gyr[:1, k], dt[:1, k], *((meas[:1, k], R[:1, k]) if mask[0, k] else ()))
+            err.append(G.angle_error(x.double(), q_ref[:1, k].double()))
+    assert x.dtype == Px.dtype == torch.float32
+    assert torch.cat(err).max() < 1e-6
+
+
+def test_forward_takes_the_fast_path_only_without_gradients():
+    gyr, dt, meas, R, mask = _random_problem(3, 50, seed=30)
+    ekf = OrientationEKF(transport_covariance=True)
+    fast = run(ekf, "fast", gyr, dt, meas, R, update_mask=mask)
+    reference = run(ekf, "reference", gyr, dt, meas, R, update_mask=mask)
+    assert not torch.equal(fast[0], reference[0])  # the two differ in rounding, so the test can tell
+    with torch.no_grad():
+        for got, want in zip(ekf(gyr, dt, meas, R, update_mask=mask), fast):
+            assert torch.equal(got, want)
+    R_grad = R.clone().requires_grad_(True)
+    q, P = ekf(gyr, dt, meas, R_grad, update_mask=mask)
+    assert q.requires_grad and P.requires_grad
+    for got, want in zip((q, P), reference):
+        assert torch.equal(got.detach(), want)

@@ -196,8 +196,8 @@ def test_broad_run_is_labelled_broad_with_attribution_and_no_api(tmp_path):
     run = _fake_run(tmp_path / "broad_run", ["+experiment=orientnet_broad", "data.fit_trials=[\"02\"]",
                                              "data.test_trials=[\"05\"]"], ckpt)
     result = build_table1([run], [], tmp_path / "out",
-                          methods_cfg=load_methods_config(only=["api", "madgwick", "orientnet_ekf"]))
-    assert list(result["rows"]) == ["madgwick", "orientnet_ekf"]
+                          methods_cfg=load_methods_config(only=["api", "gyro", "orientnet"]))
+    assert list(result["rows"]) == ["gyro", "orientnet"]
     assert all(math.isfinite(r[BROAD_LABEL]) for r in result["rows"].values())
     md = (tmp_path / "out" / "table1.md").read_text()
     assert "| BROAD |" in md and BROAD_ATTRIBUTION in md and "api in BROAD" in md

@@ -25,6 +25,7 @@ sigterm_checkpoint:
 deterministic_resume:   # data order and step RNG from (seed, epoch, batch): a resumed run ends as an uninterrupted one
   _target_: idol_lightning.utils.resumable_sampler.DeterministicResume
   seed: ${seed}
+  reseed_steps: true    # reseed torch's RNG per batch (dropout resumes exactly too)
 finite_loss:
   _target_: idol_lightning.callbacks.FiniteLossGuard
 prediction_writer:

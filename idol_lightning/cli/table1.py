@@ -2,6 +2,7 @@
 
     idol-eval table1 --orientnet-runs DIR [DIR ...] [--brossard-runs DIR ...] --out DIR
                      [--cross-building] [--methods NAME,NAME] [--methods-config YAML]
+    python -m idol_lightning.cli.table1 ...   (the same, without the idol-eval entry point)
 
 Each DIR is a Hydra multirun sweep folder (``outputs/table1/mini/orientnet``), one run folder, or a
 folder of several: every folder below it holding ``config.yaml`` and ``run_metadata.json`` (what
@@ -340,3 +341,9 @@ def table1_main(argv: Sequence[str]) -> int:
     if "cross_building" in result:
         print(result["cross_building"]["tables"]["markdown"].read_text())
     return 0
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(table1_main(sys.argv[1:]))

@@ -46,9 +46,10 @@ def _worst_objective() -> float:
 
 
 def write_status(job_dir: Path, status: str, **fields: Any) -> None:
-    """Write ``<job_dir>/status.json`` (``{"status": ..., **fields}``)."""
+    """Write ``<job_dir>/status.json`` (``{"status": ..., **fields}``; non-finite numbers as null)."""
+    clean = {k: None if isinstance(v, float) and not math.isfinite(v) else v for k, v in fields.items()}
     job_dir.mkdir(parents=True, exist_ok=True)
-    (job_dir / "status.json").write_text(json.dumps({"status": status, **fields}, indent=2, default=str))
+    (job_dir / "status.json").write_text(json.dumps({"status": status, **clean}, indent=2, default=str))
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name="train")
@@ -77,9 +78,8 @@ def main(cfg: DictConfig) -> float | None:
         trace = traceback.format_exc()
         log.error("trial %s failed (%s: %s); the sweep goes on\n%s", hydra_cfg.job.num, type(err).__name__, err, trace)
         (job_dir / "FAILED").write_text(trace)
-        worst = _worst_objective()
-        write_status(job_dir, "failed", error=f"{type(err).__name__}: {err}", overrides=overrides, objective=worst)
-        return worst
+        write_status(job_dir, "failed", error=f"{type(err).__name__}: {err}", overrides=overrides)
+        return _worst_objective()
     print_headline("training finished", metrics)
     objective = _objective(cfg, metrics)
     if hydra_cfg.mode == RunMode.MULTIRUN:

@@ -111,8 +111,10 @@ class GyroDenoisingModule(L.LightningModule):
             if net_config is None:
                 raise ValueError("GyroDenoisingModule: give either net or net_config")
             net = GyroDenoiser(**net_config)
-        self.save_hyperparameters(logger=False, ignore=["net", "net_config"])
+        # Only plain values go into the checkpoint (it loads with torch's weights_only): no optimizer.
+        self.save_hyperparameters(logger=False, ignore=["net", "net_config", "optimizer", "scheduler"])
         self.hparams["net_config"] = net.config  # a second save_hyperparameters call would replace the first
+        self.optimizer_factory, self.scheduler_factory = optimizer, scheduler
         self.net = net
         self.train_loss = MeanMetric()
         self.val_loss = MeanMetric()
@@ -166,10 +168,10 @@ class GyroDenoisingModule(L.LightningModule):
         return {"name": batch["name"][0], "t": batch["t"][0], "q": q.detach()}
 
     def configure_optimizers(self):
-        if self.hparams.optimizer is None:
+        if self.optimizer_factory is None:
             raise ValueError("GyroDenoisingModule: no optimizer configured (task.optimizer)")
-        optimizer = self.hparams.optimizer(params=self.parameters())
-        if self.hparams.scheduler is None:
+        optimizer = self.optimizer_factory(params=self.parameters())
+        if self.scheduler_factory is None:
             return optimizer
-        scheduler = self.hparams.scheduler(optimizer=optimizer)
+        scheduler = self.scheduler_factory(optimizer=optimizer)
         return {"optimizer": optimizer, "lr_scheduler": {"scheduler": scheduler, "monitor": "val/loss"}}
