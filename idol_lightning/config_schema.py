@@ -32,7 +32,7 @@ from omegaconf.errors import MissingMandatoryValue, OmegaConfBaseException
 CHECKED_GROUPS = ("data", "model", "task", "trainer", "callbacks", "logger")
 _HYDRA_KEYS = {"_target_", "_partial_", "_recursive_", "_convert_", "_args_"}
 _SEQUENCES = (list, tuple, set, frozenset, cabc.Sequence, cabc.MutableSequence, cabc.Iterable, cabc.Collection,
-              cabc.Set, cabc.Iterator)
+              cabc.Set)
 _MAPPINGS = (dict, cabc.Mapping, cabc.MutableMapping)
 
 
@@ -54,12 +54,13 @@ class RunSchema:
 
 
 def _describe(tp: Any) -> str:
+    """A short readable name of an annotation."""
     return str(tp).replace("typing.", "").replace("collections.abc.", "") if not isinstance(tp, type) else tp.__name__
 
 
 def accepts(tp: Any, value: Any) -> bool:
     """Whether config ``value`` (a plain container from ``OmegaConf.to_container``) fits annotation ``tp``."""
-    if tp is Any or tp is object or tp is inspect.Parameter.empty or isinstance(tp, (typing.TypeVar, typing.ForwardRef, str)):
+    if tp in (Any, object, inspect.Parameter.empty) or isinstance(tp, (typing.TypeVar, typing.ForwardRef, str)):
         return True
     if isinstance(value, dict) and "_target_" in value:
         return True  # instantiated separately, checked as its own node
@@ -111,7 +112,7 @@ def _parameters(target: Any) -> tuple[dict[str, inspect.Parameter], bool, dict[s
             annotation = param.annotation
             if isinstance(annotation, str):
                 try:
-                    annotation = eval(annotation, getattr(inspect.unwrap(func), "__globals__", {}))  # noqa: S307
+                    annotation = eval(annotation, getattr(inspect.unwrap(func), "__globals__", {}))
                 except Exception:
                     annotation = Any
             hints[name] = annotation
@@ -176,9 +177,10 @@ def _walk(key: str, value: Any, errors: list[str], skip: set[str]) -> None:
 def _check_run_keys(container: dict, errors: list[str]) -> None:
     hints = typing.get_type_hints(RunSchema)
     for field in dataclasses.fields(RunSchema):
-        if field.name in container and not accepts(hints[field.name], container[field.name]):
-            value = container[field.name]
-            errors.append(f"{field.name}: expected {_describe(hints[field.name])}, got {type(value).__name__} {value!r}")
+        value = container.get(field.name)
+        if field.name in container and not accepts(hints[field.name], value):
+            errors.append(f"{field.name}: expected {_describe(hints[field.name])}, "
+                          f"got {type(value).__name__} {value!r}")
 
 
 def validate_config(cfg: DictConfig) -> None:

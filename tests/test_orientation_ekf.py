@@ -184,7 +184,8 @@ def _random_problem(B: int, N: int, seed: int, dtype=torch.float64):
     gyr_meas = gyr + 0.02 + 0.05 * torch.randn(gyr.shape, generator=gen, dtype=torch.float64)
     A = 0.2 * torch.randn(B, N, 3, 3, generator=gen, dtype=torch.float64)
     R = A @ A.transpose(-1, -2) + 1e-3 * torch.eye(3, dtype=torch.float64)
-    meas = G.boxplus(truth, (torch.linalg.cholesky(R) @ torch.randn(B, N, 3, 1, generator=gen, dtype=torch.float64))[..., 0])
+    noise = torch.linalg.cholesky(R) @ torch.randn(B, N, 3, 1, generator=gen, dtype=torch.float64)
+    meas = G.boxplus(truth, noise[..., 0])
     dt = DT * (1 + 0.2 * torch.rand(B, N, generator=gen, dtype=torch.float64))
     mask = torch.rand(B, N, generator=gen) > 0.1
     return [t.to(dtype) for t in (gyr_meas, dt, meas, R)] + [mask]
@@ -241,6 +242,7 @@ def test_fast_path_is_within_1e6_rad_of_the_float32_reference_over_a_long_sequen
             chunks_q.append(qc)
             chunks_P.append(Pc)
     assert G.angle_error(torch.cat(chunks_q, 1).double(), q_ref[:1].double()).max() < 1e-6
+    assert ((torch.cat(chunks_P, 1).double() - P_ref[:1].double()).abs() / scale[:1]).max() < 1e-5
 
     # Single streaming steps.
     x, Px = ekf.initial_state(meas[:1, 0])

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import torch
 
-from idol_lightning.utils.resumable_sampler import ResumableRandomSampler
+from idol_lightning.utils.resumable_sampler import DeterministicResume, ResumableRandomSampler
 
 REPO = Path(__file__).resolve().parents[1]
 TESTS = Path(__file__).resolve().parent
@@ -42,7 +42,7 @@ TINY = ["data.batch_size=8", "data.window=100", "model.hidden_size=8", "model.he
 
 
 def _start(overrides: list[str], cwd: Path, log: Path) -> subprocess.Popen:
-    env = {**os.environ, "WANDB_MODE": "disabled", "IDOL_ROOT": str(cwd), "PYTHONHASHSEED": "0",
+    env = {**os.environ, "WANDB_MODE": "disabled", "IDOL_ROOT": str(cwd), "PYTHONHASHSEED": "0", "OMP_NUM_THREADS": "1",
            "PYTHONPATH": os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH", "")])}
     return subprocess.Popen([sys.executable, str(REPO / "train.py"), *overrides], cwd=cwd, env=env,
                             stdout=log.open("w"), stderr=subprocess.STDOUT)
@@ -141,3 +141,34 @@ def test_sampler_resume_yields_the_rest_of_the_epoch_once():
     with pytest.raises(ValueError, match="outside"):
         sampler.resume(0, 21)
     assert np.array_equal(np.sort(sampler.permutation(5)), np.arange(20))
+
+
+class _Recorder(L.LightningModule):
+    """Records the indices of every training batch."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.w = torch.nn.Parameter(torch.zeros(1))
+        self.seen: list[int] = []
+
+    def training_step(self, batch, batch_idx):
+        self.seen += batch[0].flatten().long().tolist()
+        return (self.w * batch[0]).sum()
+
+    def configure_optimizers(self):
+        return torch.optim.SGD(self.parameters(), lr=0.1)
+
+    def train_dataloader(self):
+        dataset = torch.utils.data.TensorDataset(torch.arange(40.0)[:, None])
+        return torch.utils.data.DataLoader(dataset, batch_size=4, shuffle=True)
+
+
+def test_callback_gives_a_shuffled_loader_the_seeded_order():
+    module = _Recorder()
+    trainer = L.Trainer(max_epochs=2, callbacks=[DeterministicResume(seed=5)], logger=False, enable_checkpointing=False,
+                        enable_progress_bar=False, enable_model_summary=False)
+    trainer.fit(module)
+    assert isinstance(trainer.train_dataloader.sampler, ResumableRandomSampler)
+    order = ResumableRandomSampler(40, seed=5)
+    assert module.seen == order.permutation(0).tolist() + order.permutation(1).tolist()
+    assert "train_dataloader" not in vars(module)  # the hook is removed after fit

@@ -27,13 +27,13 @@ from idol_lightning.cli.table1 import (
     table1_main,
 )
 from idol_lightning.data.broad_reader import BROAD_ATTRIBUTION, read_broad_root
-from test_orientation_methods import save_checkpoint
+from test_orientation_methods import one_torch_thread, save_checkpoint  # noqa: F401 (autouse fixture)
 
 REPO = Path(__file__).resolve().parents[1]
 BROAD = REPO.parent / "shared" / "data" / "broad"
 ALL_METHODS = ["api", "gyro", "madgwick", "mahony", "vqf", "muse", "brossard", "orientnet", "orientnet_ekf"]
 LEARNED = ["brossard", "orientnet", "orientnet_ekf"]
-BUILDINGS = ["building1", "building2"]
+BUILDINGS = ["building1", "building3"]
 
 
 def _multirun(overrides: list[str], cwd: Path) -> None:
@@ -41,6 +41,8 @@ def _multirun(overrides: list[str], cwd: Path) -> None:
     proc = subprocess.run([sys.executable, str(REPO / "train.py"), "-m", *overrides], cwd=cwd, env=env,
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-5000:]
+    failed = sorted(cwd.rglob("FAILED"))  # a multirun goes on past a failed job
+    assert not failed, failed[0].read_text()[-3000:]
 
 
 def _read_csv(path: Path) -> dict[str, dict[str, str]]:
@@ -50,10 +52,11 @@ def _read_csv(path: Path) -> dict[str, dict[str, str]]:
 
 @pytest.fixture(scope="module")
 def sweeps(tiny_root, tmp_path_factory):
-    """Tiny OrientNet and Brossard multiruns over buildings 1 and 2 (tested on their unknown/ subjects:
-    tiny building 2 has a single known/ recording, all of it needed to fit)."""
+    """Tiny OrientNet and Brossard multiruns over buildings 1 and 3, tested on their unknown/ subjects
+    (tiny building 3 has a single known/ recording, all of it needed to fit; building 2's has no
+    calibration segment and walking alone does not determine the magnetometer ellipsoid)."""
     base = tmp_path_factory.mktemp("table1")
-    common = [f"data.root={tiny_root}", "building=b1,b2", "subjects=unknown", "trainer.max_epochs=1",
+    common = [f"data.root={tiny_root}", "building=b1,b3", "subjects=unknown", "trainer.max_epochs=1",
               "data.batch_size=8", "logger=csv", "~callbacks.progress_bar", "~callbacks.model_summary"]
     _multirun(["+experiment=table1_orientnet", *common, "model.hidden_size=8", "model.head_width=8",
                f"hydra.sweep.dir={base / 'orientnet'}"], base)
@@ -72,7 +75,7 @@ def table(sweeps):
 
 
 def test_multiruns_write_one_run_folder_per_building(sweeps):
-    for kind, n in (("orientnet", 2), ("brossard", 2)):
+    for kind in ("orientnet", "brossard"):
         runs, notes = find_runs([sweeps / kind], kind)
         assert sorted(r.label for r in runs) == BUILDINGS and not notes
         assert all(r.checkpoint.name.startswith("epoch_") for r in runs)
@@ -90,7 +93,7 @@ def test_table1_has_a_row_per_method_and_a_finite_column_per_building(table):
         assert 0 <= shares[0] <= shares[1] <= shares[2] <= 1
     assert rows["api"]["within_1sigma"] == ""
     md = (table / "table1.md").read_text()
-    assert "| building1 | building2 |" in md and "checkpoints orientnet" in md
+    assert "| building1 | building3 |" in md and "checkpoints orientnet" in md
     for building in BUILDINGS:
         assert (table / building / "table1.md").is_file()
         assert (table / building / "orientation_error_cdf.png").is_file()
@@ -105,8 +108,7 @@ def test_cross_building_table(table):
             row = rows[f"{method}, trained in {train}"]
             assert all(math.isfinite(float(row[test])) for test in BUILDINGS), (method, train)
             assert float(row[train]) == pytest.approx(float(table1_rows[method][train]))  # the diagonal
-        off = rows[f"{method}, trained in building1"]["building2"]
-        assert (table / "cross_building" / "building1_on_building2" / "predictions" / method).is_dir(), off
+        assert (table / "cross_building" / "building1_on_building3" / "predictions" / method).is_dir()
     for method in ("madgwick", "vqf", "muse"):
         ref = rows[f"{method} (untrained, reference)"]
         assert [float(ref[b]) for b in BUILDINGS] == pytest.approx([float(table1_rows[method][b]) for b in BUILDINGS])

@@ -14,6 +14,9 @@ defaults:
 task_name: table1_brossard
 tags: [brossard, table1]
 data:
+  # plain lists in the data module's hparams, so the checkpoint loads with torch's weights_only
+  # (load_from_checkpoint in OrientationPredictor and BrossardMethod); ListConfig does not.
+  _convert_: all
   window: 1000
   stride: 500
   batch_size: 64

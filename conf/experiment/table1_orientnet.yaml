@@ -14,6 +14,9 @@ task:
   optimizer:
     lr: 5.0e-4
 data:
+  # plain lists in the data module's hparams, so the checkpoint loads with torch's weights_only
+  # (load_from_checkpoint in OrientationPredictor and BrossardMethod); ListConfig does not.
+  _convert_: all
   batch_size: 64
 trainer:
   max_epochs: 40

@@ -235,7 +235,7 @@ def cross_building(experiments: Sequence[Experiment], methods_cfg: Mapping[str, 
 
     learned = {k: v for k, v in methods_cfg.items() if _is_learned(v)}
     columns = [e.label for e in experiments]
-    rows: dict[str, dict[str, float]] = {}
+    cells: dict[tuple[str, str], dict[str, float]] = {}  # (method, training label) → {test label: RMSE}
     for train in experiments:
         methods = instantiate_methods(learned, train.checkpoints)
         for test in experiments:
@@ -251,15 +251,15 @@ def cross_building(experiments: Sequence[Experiment], methods_cfg: Mapping[str, 
             for m in methods:
                 value = result_rows.get(m.name, {}).get(test.label)
                 if value is not None:
-                    rows.setdefault(f"{m.name}, trained in {train.label}", {})[test.label] = value
-    order = list(learned)
-    rows = dict(sorted(rows.items(), key=lambda kv: (order.index(kv[0].split(",")[0]), kv[0])))
+                    cells.setdefault((m.name, train.label), {})[test.label] = value
+    rows = {f"{name}, trained in {label}": cells[(name, label)]
+            for name in learned for label in columns if (name, label) in cells}
     for name, row in table1_rows.items():
         if name not in learned:
             rows[f"{name} (untrained, reference)"] = {k: v for k, v in row.items() if k in columns}
     all_notes = ["Rows: a learned method trained in one building (its own magnetometer calibration travels "
                  "with the checkpoint); columns: the test building. The diagonal is Table 1. Reference rows: "
-                 "methods without training on each building's test set, as in Table 1.", *notes]
+                 "methods without training on each building's test set, exactly as in Table 1.", *notes]
     tables = write_cross_table(rows, columns, out_dir, all_notes)
     return {"rows": rows, "columns": columns, "tables": tables}
 
@@ -311,7 +311,7 @@ def build_table1(orientnet_runs: Sequence[Path], brossard_runs: Sequence[Path], 
     result = table1([(e.label, e.checkpoints, e.trajectories) for e in experiments], methods_cfg, out_dir, notes)
     result["experiments"] = experiments
     if cross:
-        result["cross_building"] = cross_building(experiments, methods_cfg, result["rows"], out_dir)
+        result["cross_building"] = cross_building(experiments, methods_cfg, result["rows"], out_dir, notes)
     return result
 
 
@@ -327,12 +327,21 @@ def build_parser() -> argparse.ArgumentParser:
                         help="also test each building's learned methods in the other buildings")
     parser.add_argument("--methods", default=None, help="comma-separated subset of the methods (default: all)")
     parser.add_argument("--methods-config", type=Path, default=DEFAULT_METHODS, help="the methods YAML")
+    parser.add_argument("--torch-threads", type=int, default=1,
+                        help="torch threads while evaluating (default 1: batch-1 LSTM steps are too small to "
+                             "share; on a loaded 2-core machine 2 threads took 40x longer)")
     return parser
 
 
 def table1_main(argv: Sequence[str]) -> int:
     """``idol-eval table1 ...`` (arguments without the subcommand); prints the table, returns 0."""
-    args = build_parser().parse_args(list(argv))
+    parser = build_parser()
+    args = parser.parse_args(list(argv))
+    if args.torch_threads < 1:
+        parser.error(f"--torch-threads must be >= 1, got {args.torch_threads}")
+    import torch
+
+    torch.set_num_threads(args.torch_threads)
     logging.basicConfig(level=logging.INFO, format="[%(asctime)s][%(name)s][%(levelname)s] - %(message)s")
     only = [m.strip() for m in args.methods.split(",") if m.strip()] if args.methods else None
     result = build_table1(args.orientnet_runs, args.brossard_runs, args.out, cross=args.cross_building,

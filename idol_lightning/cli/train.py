@@ -66,8 +66,9 @@ def main(cfg: DictConfig) -> float | None:
     try:
         metrics = train(cfg)
     except SIGTERMException:
+        kept = [o for o in overrides if not o.startswith("ckpt_path=")]  # hydra.* are not task overrides
         log.warning("stopped by SIGTERM; continue with: python train.py %s ckpt_path=last hydra.run.dir=%s",
-                    " ".join(overrides), job_dir)
+                    " ".join(kept), job_dir)
         sys.exit(128 + signal.SIGTERM)
     except Exception as err:
         if hydra_cfg.mode != RunMode.MULTIRUN:

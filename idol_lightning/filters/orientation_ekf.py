@@ -287,7 +287,8 @@ class OrientationEKF(nn.Module):
 
 _TRIU = (np.array([0, 0, 0, 1, 1, 2]), np.array([0, 1, 2, 1, 2, 2]))
 _SYM = np.array([[0, 1, 2], [1, 3, 4], [2, 4, 5]])  # upper-triangle index of each (i, j)
-# p ⊗ q = L(p) q with L(p)[i, j] = _L_SIGN[i, j]·p[_L_INDEX[i, j]]; q* ⊗ r = L(q)ᵀ r.
+# p ⊗ q = L(p) q with L(p)[i, j] = _L_SIGN[i, j]·p[_L_INDEX[i, j]]; q* ⊗ r = L(q)ᵀ r. The signs carry a
+# trailing axis to broadcast over the batch of the (component, batch) layout.
 _L_INDEX = np.array([[0, 1, 2, 3], [1, 0, 3, 2], [2, 3, 0, 1], [3, 2, 1, 0]])
 _L_SIGN = np.array([[1, -1, -1, -1], [1, 1, -1, 1], [1, 1, 1, -1], [1, -1, 1, 1]], dtype=np.float64)[..., None]
 # p ⊗ q = M(q) p with M(q)[i, j] = _M_SIGN[i, j]·q[_L_INDEX[i, j]].
@@ -319,6 +320,8 @@ def _soa(a: Optional[np.ndarray]) -> Optional[np.ndarray]:
     return None if a is None else np.ascontiguousarray(np.moveaxis(a, 0, -1))
 
 
+# numpy forms of quat_exp and to_rotmat: the shared ones take numpy through torch, which costs more
+# than the rest of a 1 s streaming chunk's preparation.
 def _quat_exp(h: np.ndarray) -> np.ndarray:
     """``exp((0, h)) = (cos|h|, sin|h|·h/|h|)`` for ``h (..., 3)``."""
     theta = np.linalg.norm(h, axis=-1, keepdims=True)
@@ -381,14 +384,6 @@ def _filter_numpy(x: np.ndarray, P: np.ndarray, dq: np.ndarray, rot: Optional[np
     return xs, Ps, xs[-1].copy(), Ps[-1].copy()
 
 
-def _py_mul(a: tuple, b: tuple) -> tuple:
-    """Hamilton product of two 4-tuples."""
-    w1, x1, y1, z1 = a
-    w2, x2, y2, z2 = b
-    return (w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2)
-
-
 def _py_exp(hx: float, hy: float, hz: float) -> tuple:
     """``exp((0, h)) = (cos|h|, sin|h|·h/|h|)``."""
     theta = math.sqrt(hx * hx + hy * hy + hz * hz)
@@ -404,41 +399,59 @@ def _py_rotmat(q: tuple) -> tuple:
             2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y))
 
 
-def _py_predict(x: tuple, P: tuple, dq: tuple, rot: Optional[tuple], q_scale: float) -> tuple[tuple, tuple]:
+def _py_predict(x, P, dq, rot, q_scale: float) -> tuple[tuple, tuple]:
     """``x ← normalize(x ⊗ dq)``, ``P ← (rotᵀ P rot) + Q``."""
-    w, a, b, c = _py_mul(x, dq)
+    w1, x1, y1, z1 = x
+    w2, x2, y2, z2 = dq
+    w, a, b, c = (w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                  w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2)
     n = math.sqrt(w * w + a * a + b * b + c * c)
     p00, p01, p02, p11, p12, p22 = P
     if rot is not None:
         r00, r01, r02, r10, r11, r12, r20, r21, r22 = rot
-        m00, m01, m02 = p00 * r00 + p01 * r10 + p02 * r20, p00 * r01 + p01 * r11 + p02 * r21, p00 * r02 + p01 * r12 + p02 * r22
-        m10, m11, m12 = p01 * r00 + p11 * r10 + p12 * r20, p01 * r01 + p11 * r11 + p12 * r21, p01 * r02 + p11 * r12 + p12 * r22
-        m20, m21, m22 = p02 * r00 + p12 * r10 + p22 * r20, p02 * r01 + p12 * r11 + p22 * r21, p02 * r02 + p12 * r12 + p22 * r22
-        p00, p01, p02 = r00 * m00 + r10 * m10 + r20 * m20, r00 * m01 + r10 * m11 + r20 * m21, r00 * m02 + r10 * m12 + r20 * m22
+        # M = P rot, then the upper triangle of rotᵀ M.
+        m00, m01, m02 = (p00 * r00 + p01 * r10 + p02 * r20, p00 * r01 + p01 * r11 + p02 * r21,
+                         p00 * r02 + p01 * r12 + p02 * r22)
+        m10, m11, m12 = (p01 * r00 + p11 * r10 + p12 * r20, p01 * r01 + p11 * r11 + p12 * r21,
+                         p01 * r02 + p11 * r12 + p12 * r22)
+        m20, m21, m22 = (p02 * r00 + p12 * r10 + p22 * r20, p02 * r01 + p12 * r11 + p22 * r21,
+                         p02 * r02 + p12 * r12 + p22 * r22)
+        p00, p01, p02 = (r00 * m00 + r10 * m10 + r20 * m20, r00 * m01 + r10 * m11 + r20 * m21,
+                         r00 * m02 + r10 * m12 + r20 * m22)
         p11, p12 = r01 * m01 + r11 * m11 + r21 * m21, r01 * m02 + r11 * m12 + r21 * m22
         p22 = r02 * m02 + r12 * m12 + r22 * m22
     return (w / n, a / n, b / n, c / n), (p00 + q_scale, p01, p02, p11 + q_scale, p12, p22 + q_scale)
 
 
-def _py_update(x: tuple, P: tuple, z: tuple, R: tuple) -> tuple[tuple, tuple]:
+def _py_update(x, P, z, R) -> tuple[tuple, tuple]:
     """``K = P (P + R)⁻¹``, ``x ← x ⊞ K (z ⊟ x)``, ``P ← K R``."""
     p00, p01, p02, p11, p12, p22 = P
     r00, r01, r02, r11, r12, r22 = R
     s00, s01, s02, s11, s12, s22 = p00 + r00, p01 + r01, p02 + r02, p11 + r11, p12 + r12, p22 + r22
     a00, a01, a02 = s11 * s22 - s12 * s12, s02 * s12 - s01 * s22, s01 * s12 - s02 * s11  # adj(S)
     a11, a12, a22 = s00 * s22 - s02 * s02, s01 * s02 - s00 * s12, s00 * s11 - s01 * s01
-    i = 1.0 / (s00 * a00 + s01 * a01 + s02 * a02)
-    k00, k01, k02 = (p00 * a00 + p01 * a01 + p02 * a02) * i, (p00 * a01 + p01 * a11 + p02 * a12) * i, (p00 * a02 + p01 * a12 + p02 * a22) * i
-    k10, k11, k12 = (p01 * a00 + p11 * a01 + p12 * a02) * i, (p01 * a01 + p11 * a11 + p12 * a12) * i, (p01 * a02 + p11 * a12 + p12 * a22) * i
-    k20, k21, k22 = (p02 * a00 + p12 * a01 + p22 * a02) * i, (p02 * a01 + p12 * a11 + p22 * a12) * i, (p02 * a02 + p12 * a12 + p22 * a22) * i
+    i = 1.0 / (s00 * a00 + s01 * a01 + s02 * a02)  # 1 / det(S); K = P adj(S) / det(S)
+    k00, k01, k02 = ((p00 * a00 + p01 * a01 + p02 * a02) * i, (p00 * a01 + p01 * a11 + p02 * a12) * i,
+                     (p00 * a02 + p01 * a12 + p02 * a22) * i)
+    k10, k11, k12 = ((p01 * a00 + p11 * a01 + p12 * a02) * i, (p01 * a01 + p11 * a11 + p12 * a12) * i,
+                     (p01 * a02 + p11 * a12 + p12 * a22) * i)
+    k20, k21, k22 = ((p02 * a00 + p12 * a01 + p22 * a02) * i, (p02 * a01 + p12 * a11 + p22 * a12) * i,
+                     (p02 * a02 + p12 * a12 + p22 * a22) * i)
     # Innovation z ⊟ x = 2·log(x* ⊗ z), with log's canonical sign (w ≥ 0).
-    w, ex, ey, ez = _py_mul((x[0], -x[1], -x[2], -x[3]), z)
+    w1, x1, y1, z1 = x
+    w2, x2, y2, z2 = z
+    w, ex, ey, ez = (w1 * w2 + x1 * x2 + y1 * y2 + z1 * z2, w1 * x2 - x1 * w2 - y1 * z2 + z1 * y2,
+                     w1 * y2 + x1 * z2 - y1 * w2 - z1 * x2, w1 * z2 - x1 * y2 + y1 * x2 - z1 * w2)
     if w < 0.0:
         w, ex, ey, ez = -w, -ex, -ey, -ez
     norm_v = math.sqrt(ex * ex + ey * ey + ez * ez)
     r = math.atan2(norm_v, w) / norm_v if norm_v > 0.0 else 1.0 / w  # = innovation / (2 v)
     vx, vy, vz = r * ex, r * ey, r * ez
-    x = _py_mul(x, _py_exp(k00 * vx + k01 * vy + k02 * vz, k10 * vx + k11 * vy + k12 * vz, k20 * vx + k21 * vy + k22 * vz))
+    # x ⊞ K·innov = x ⊗ exp((0, h)), h = K·innov/2.
+    w2, x2, y2, z2 = _py_exp(k00 * vx + k01 * vy + k02 * vz, k10 * vx + k11 * vy + k12 * vz,
+                             k20 * vx + k21 * vy + k22 * vz)
+    x = (w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+         w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2)
     P = (k00 * r00 + k01 * r01 + k02 * r02, k00 * r01 + k01 * r11 + k02 * r12, k00 * r02 + k01 * r12 + k02 * r22,
          k10 * r01 + k11 * r11 + k12 * r12, k10 * r02 + k11 * r12 + k12 * r22, k20 * r02 + k21 * r12 + k22 * r22)
     return x, P
@@ -451,9 +464,9 @@ def _filter_python(x: tuple, P: tuple, dq: list, rot: Optional[list], z: list, R
     xs, Ps = [], []
     for k in range(len(z)):
         if k or propagate_first:
-            x, P = _py_predict(x, P, tuple(dq[k]), None if rot is None else tuple(rot[k]), q_scale)
+            x, P = _py_predict(x, P, dq[k], None if rot is None else rot[k], q_scale)
         if use is None or use[k]:
-            x, P = _py_update(x, P, tuple(z[k]), tuple(R[k]))
+            x, P = _py_update(x, P, z[k], R[k])
         xs.append(x)
         Ps.append(P)
     return xs, Ps, x, P

@@ -11,9 +11,11 @@ finishing the current training batch and raising ``SIGTERMException``; this call
 """
 from __future__ import annotations
 
+import collections
 import logging
 import os
 import tempfile
+import typing
 from pathlib import Path
 from typing import Any, Callable, Optional
 
@@ -22,6 +24,9 @@ import torch
 from lightning.fabric.utilities.types import _PATH
 from lightning.pytorch.plugins.io import TorchCheckpointIO
 from lightning.pytorch.utilities.exceptions import SIGTERMException
+from omegaconf import DictConfig, ListConfig
+from omegaconf.base import ContainerMetadata, Metadata
+from omegaconf.nodes import AnyNode, BooleanNode, FloatNode, IntegerNode, StringNode
 
 log = logging.getLogger(__name__)
 
@@ -47,12 +52,17 @@ def atomic_torch_save(obj: Any, path: _PATH) -> None:
         os.close(dir_fd)
 
 
+#: Plain-data classes that Lightning stores in checkpoints with a Hydra-built datamodule's
+#: hyperparameters (OmegaConf containers, their nodes and metadata), allowed to torch's weights-only unpickler.
+CONFIG_CONTAINER_TYPES = [DictConfig, ListConfig, ContainerMetadata, Metadata, AnyNode, StringNode, IntegerNode,
+                          FloatNode, BooleanNode, typing.Any, collections.defaultdict, dict, list, int, float, str, bool]
+
+
 class AtomicCheckpointIO(TorchCheckpointIO):
     """Lightning checkpoint I/O with atomic local writes.
 
-    Loading defaults to ``weights_only=False``: this framework's checkpoints carry the task's
-    config objects (optimizer partials, OmegaConf containers) that torch's weights-only unpickler
-    rejects. Load only checkpoints you trust (as for any pickle).
+    Loading keeps torch's ``weights_only=True`` by default, with :data:`CONFIG_CONTAINER_TYPES`
+    allowed as well; pass ``weights_only=False`` only for a checkpoint you trust.
     """
 
     def save_checkpoint(self, checkpoint: dict[str, Any], path: _PATH, storage_options: Optional[Any] = None) -> None:
@@ -62,15 +72,17 @@ class AtomicCheckpointIO(TorchCheckpointIO):
 
     def load_checkpoint(self, path: _PATH, map_location: Optional[Callable] = lambda storage, loc: storage,
                         weights_only: Optional[bool] = None) -> dict[str, Any]:
-        return super().load_checkpoint(path, map_location=map_location,
-                                       weights_only=False if weights_only is None else weights_only)
+        with torch.serialization.safe_globals(CONFIG_CONTAINER_TYPES):
+            return super().load_checkpoint(path, map_location=map_location,
+                                           weights_only=True if weights_only is None else weights_only)
 
 
 class CheckpointOnSigterm(L.Callback):
     """Write ``<dirpath>/last.ckpt`` when training stops on SIGTERM (after a complete batch).
 
-    Other exceptions write nothing: after a non-finite loss or a crash inside a step the weights
-    may be broken, and the last periodic ``last.ckpt`` is the one to resume from.
+    A SIGTERM during validation or testing writes nothing (the loop state is mid-evaluation), nor
+    does any other exception: after a non-finite loss or a crash inside a step the weights may be
+    broken. The last periodic ``last.ckpt`` is then the one to resume from.
     """
 
     def __init__(self, dirpath: str, filename: str = "last.ckpt") -> None:
