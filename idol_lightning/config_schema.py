@@ -200,6 +200,10 @@ def validate_config(cfg: DictConfig) -> None:
         raise ConfigError(message) from None
     errors: list[str] = []
     _check_run_keys(container, errors)
+    if isinstance(container.get("data"), dict) and container["data"].get("root") is None:
+        from idol_lightning.data.idol_reader import NO_DATA_HINT
+
+        errors.append(f"data.root: no value given; it is a folder in the IDOL layout: {NO_DATA_HINT}")
     skip = _interpolations(cfg)
     for group in CHECKED_GROUPS:
         if group in container:

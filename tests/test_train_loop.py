@@ -14,7 +14,8 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def _run(script: str, overrides: list[str], cwd: Path) -> subprocess.CompletedProcess:
-    env = {**os.environ, "WANDB_MODE": "offline", "IDOL_ROOT": str(cwd), "PYTHONHASHSEED": "0"}
+    env = {**os.environ, "WANDB_MODE": "offline", "IDOL_ROOT": str(cwd), "PYTHONHASHSEED": "0",
+           "OMP_NUM_THREADS": "1"}  # small LSTMs run faster on one thread
     proc = subprocess.run([sys.executable, str(REPO / script), *overrides], cwd=cwd, env=env,
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-5000:]

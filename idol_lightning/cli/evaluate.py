@@ -6,6 +6,7 @@
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 from pathlib import Path
 
@@ -15,12 +16,21 @@ from omegaconf import DictConfig
 from idol_lightning.cli import CONFIG_DIR
 from idol_lightning.cli.console import print_headline
 
+log = logging.getLogger(__name__)
+
 
 @hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name="eval")
 def _evaluate_checkpoint(cfg: DictConfig) -> None:
+    from idol_lightning.config_schema import ConfigError
+    from idol_lightning.data.validation import DataError
     from idol_lightning.pipeline import evaluate
 
-    print_headline("evaluation finished", evaluate(cfg))
+    try:
+        metrics = evaluate(cfg)
+    except (ConfigError, DataError, FileNotFoundError) as err:  # a message, not a traceback
+        log.error("%s", err)
+        sys.exit(2)
+    print_headline("evaluation finished", metrics)
 
 
 def score_main(argv: list[str]) -> int:
