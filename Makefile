@@ -7,7 +7,7 @@ SEED ?= 0
 DATA ?= data/sim-$(PRESET)-seed$(SEED)
 ARGS ?=
 
-.PHONY: install train test test-all data validate realism sweep clean help
+.PHONY: install train test test-all data validate realism sweep bench clean help
 
 help:  ## list the targets
 	@grep -E '^[a-z0-9_-]+:.*##' $(MAKEFILE_LIST) | sed 's/:.*##/\t/'
@@ -42,6 +42,9 @@ realism: install  ## regenerate the simulator realism figures of the README (doc
 
 sweep: install  ## a named multirun sweep from sweeps/, e.g. make sweep SWEEP=orientnet_lr
 	WANDB_MODE=offline $(PY) train.py -m --config-dir sweeps +sweep=$(SWEEP) $(ARGS)
+
+bench: install  ## speed benchmarks against DESIGN §8 (simulates PRESET in a temp dir, prints a table)
+	$(PY) benchmarks/bench.py --preset $(PRESET) $(ARGS)
 
 clean:  ## remove run outputs (keeps data and .venv)
 	rm -rf outputs multirun
