@@ -58,6 +58,9 @@ def _evaluate(cfg: DictConfig, trainer: L.Trainer, module, datamodule, ckpt_path
     """Test (writes prediction files), then score them and write tables and figures."""
     output_dir = Path(cfg.paths.output_dir)
     trainer.test(module, datamodule=datamodule, ckpt_path=ckpt_path)
+    trainer.strategy.barrier("predictions written")  # every rank wrote its trajectories' files
+    if not trainer.is_global_zero:
+        return {"summary": {}, "table": [], "figures": {}}
     partial = bool(trainer.fast_dev_run) or trainer.limit_test_batches not in (1, 1.0)
     result = evaluate_predictions(datamodule.test_trajectories, output_dir / "predictions", output_dir,
                                   title=cfg.task_name, allow_missing=partial)
@@ -79,9 +82,10 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     L.seed_everything(cfg.seed, workers=True)
     output_dir = Path(cfg.paths.output_dir)
     datamodule, module, trainer = _build(cfg)
-    datamodule.prepare_data()
-    meta = write_run_metadata(cfg, output_dir, Path(cfg.data.root))
-    _log_config(trainer, cfg, meta)
+    if trainer.is_global_zero:  # DDP workers re-run this script: one process simulates and writes metadata
+        datamodule.prepare_data()
+        meta = write_run_metadata(cfg, output_dir, Path(cfg.data.root))
+        _log_config(trainer, cfg, meta)
     ckpt_path = resolve_ckpt_path(cfg.get("ckpt_path"), output_dir, Path(cfg.paths.log_dir), cfg.task_name)
     metrics: dict[str, Any] = {}
     if cfg.get("train", True):
@@ -106,8 +110,9 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
     output_dir = Path(cfg.paths.output_dir)
     ckpt_path = resolve_ckpt_path(cfg.ckpt_path, output_dir, Path(cfg.paths.log_dir), "train")
     datamodule, module, trainer = _build(cfg)
-    meta = write_run_metadata(cfg, output_dir, Path(cfg.data.root))
-    meta["checkpoint"] = ckpt_path
-    _log_config(trainer, cfg, meta)
+    if trainer.is_global_zero:
+        meta = write_run_metadata(cfg, output_dir, Path(cfg.data.root))
+        meta["checkpoint"] = ckpt_path
+        _log_config(trainer, cfg, meta)
     result = _evaluate(cfg, trainer, module, datamodule, ckpt_path)
     return {**result["summary"], "output_dir": str(output_dir), "checkpoint": ckpt_path}

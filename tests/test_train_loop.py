@@ -51,3 +51,13 @@ def test_train_then_eval_from_checkpoint(tiny_root, tmp_path):
     assert evaluated["orient_rmse"] == pytest.approx(trained["orient_rmse"], rel=1e-6)
     assert evaluated["within_1sigma"] == pytest.approx(trained["within_1sigma"], rel=1e-6)
     assert (ev / "metrics.md").is_file()
+
+
+def test_ddp_two_cpu_processes(tiny_root, tmp_path):
+    """Lightning DDP (gloo) with 2 CPU processes: each rank writes its test trajectories, rank 0 scores."""
+    out = tmp_path / "ddp"
+    _run("train.py", ["trainer=ddp", "trainer.accelerator=cpu", "trainer.devices=2", "+debug=fast_dev_run",
+                      f"data.root={tiny_root}", f"hydra.run.dir={out}"], tmp_path)
+    log = (out / "train.log").read_text()
+    assert "Initializing distributed: GLOBAL_RANK: 1, MEMBER: 2/2" in log
+    assert json.loads((out / "metrics.json").read_text())["summary"]["orient_steps"] > 0

@@ -62,9 +62,13 @@ class _Scores:
     """The metrics of one trajectory or one pooled group."""
 
     def __init__(self, window_s: float, distance_m: float) -> None:
-        self.orientation = OrientationErrorStats()
-        self.calibration = CovarianceCalibration()
-        self.ate, self.trte, self.drte = ATE(), TRTE(window_s=window_s), DRTE(distance_m=distance_m)
+        # Scoring is local to one process (rank 0 under DDP): metrics must not sync across ranks.
+        local = {"sync_on_compute": False}
+        self.orientation = OrientationErrorStats(**local)
+        self.calibration = CovarianceCalibration(**local)
+        self.ate = ATE(**local)
+        self.trte = TRTE(window_s=window_s, **local)
+        self.drte = DRTE(distance_m=distance_m, **local)
         self.used: set[str] = set()
 
     def update_orientation(self, q_est: torch.Tensor, q_gt: torch.Tensor, mask: torch.Tensor,
