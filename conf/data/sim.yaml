@@ -1,0 +1,24 @@
+# The embedded default: the simulator writes an IDOL-layout root on first use, read by the IDOL reader.
+_target_: idol_lightning.data.datamodule.OrientationDataModule
+root: ${paths.data_dir}/sim-${data.simulate.preset}-seed${data.simulate.seed}
+dataset: idol
+simulate:
+  preset: mini       # tiny | mini | paper
+  seed: 0
+buildings: [1]
+fit_splits: [train]
+test_splits: [known]
+fit_trials: null
+test_trials: null
+test_fraction: 0.3
+val_fraction: 0.2
+window: 400          # samples (4 s at 100 Hz)
+stride: 200
+batch_size: 64
+num_workers: 0
+pin_memory: false
+calibration: auto    # auto: calibration segments where marked, else all fit data | all | none
+reader:
+  extrinsic: idol    # idol | identity
+  trim_jostle_s: 0.0
+  trim_calibration: false

@@ -1,0 +1,1 @@
+"""Data layer: the canonical trajectory, readers (IDOL, BROAD), the simulator, windows, DataModule."""

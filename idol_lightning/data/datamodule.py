@@ -1,0 +1,206 @@
+"""LightningDataModule for the orientation task on IDOL-layout roots (real or simulated) and BROAD.
+
+Selection: ``buildings`` and the ``fit_splits``/``test_splits`` folders (the ``building`` and
+``subjects`` config groups set them). When a split is used both to fit and to test (buildings 2
+and 3 have no ``train/`` folder), its trajectories are divided deterministically by name:
+every ``round(1 / test_fraction)``-th goes to test. Validation trajectories are taken the same way
+from the fit set. The magnetometer calibration (ellipsoid fit) is fitted once per building on the
+fit trajectories (their calibration segments where the metadata marks them, else all their
+samples), applied to every trajectory of that building, and saved in the checkpoint through
+``state_dict`` so that inference on new files uses the same calibration.
+"""
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any, Optional, Sequence
+
+import lightning as L
+import numpy as np
+from torch.utils.data import DataLoader
+
+from idol_lightning.calibration.magnetometer import MagCalibration, fit_ellipsoid
+from idol_lightning.data.features import orientation_inputs, valid_orientation_mask
+from idol_lightning.data.trajectory import Trajectory
+from idol_lightning.data.windows import TrajectoryDataset, WindowDataset, collate_single
+
+log = logging.getLogger(__name__)
+
+
+def _every_kth(items: list, fraction: float) -> tuple[list, list]:
+    """Split ``items`` into (rest, every k-th) with ``k = round(1 / fraction)``; deterministic."""
+    if fraction <= 0 or len(items) < 2:
+        return list(items), []
+    k = max(2, int(round(1.0 / fraction)))
+    picked = [x for i, x in enumerate(items) if i % k == k - 1]
+    rest = [x for i, x in enumerate(items) if i % k != k - 1]
+    return rest, picked
+
+
+class OrientationDataModule(L.LightningDataModule):
+    """Windows of ``[a, ω, B̃] → q_gt`` for training; whole trajectories for validation and test."""
+
+    def __init__(
+        self,
+        root: Optional[str],
+        dataset: str = "idol",
+        buildings: Sequence[Optional[int]] = (1,),
+        fit_splits: Sequence[str] = ("train",),
+        test_splits: Sequence[str] = ("known",),
+        fit_trials: Optional[Sequence[str]] = None,
+        test_trials: Optional[Sequence[str]] = None,
+        test_fraction: float = 0.3,
+        val_fraction: float = 0.2,
+        window: int = 400,
+        stride: int = 200,
+        batch_size: int = 64,
+        num_workers: int = 0,
+        pin_memory: bool = False,
+        simulate: Optional[dict] = None,
+        reader: Optional[dict] = None,
+        calibration: str = "auto",
+    ) -> None:
+        super().__init__()
+        if root is None:
+            raise ValueError("data.root is not set: pass data.root=/path/to/idol (the IDOL dataset, Zenodo "
+                             "record 4484093) or create one with `idol-data simulate --preset mini --out DIR`")
+        self.save_hyperparameters(logger=False)
+        self.root = Path(root)
+        self.calibrations: dict[str, MagCalibration] = {}
+        self.fit_trajectories: list[Trajectory] = []
+        self.val_trajectories: list[Trajectory] = []
+        self.test_trajectories: list[Trajectory] = []
+        self._train_set: Optional[WindowDataset] = None
+        self._loaded = False
+
+    # ----------------------------------------------------------------------------- loading
+    def prepare_data(self) -> None:
+        """Simulate the dataset when ``simulate`` is configured and the root does not exist yet."""
+        sim = self.hparams.simulate
+        if sim and not (self.root.exists() and any(self.root.iterdir())):
+            from idol_lightning.data.simulator import simulate_dataset
+
+            log.info("simulating preset %s (seed %s) into %s", sim["preset"], sim.get("seed", 0), self.root)
+            simulate_dataset(self.root, preset=sim["preset"], seed=int(sim.get("seed", 0)))
+
+    def _read(self, splits: Sequence[str], trials: Optional[Sequence[str]]) -> list[Trajectory]:
+        if self.hparams.dataset == "broad":
+            from idol_lightning.data.broad_reader import read_broad_root
+
+            return read_broad_root(self.root, trials=list(trials) if trials else None)
+        from idol_lightning.data.idol_reader import IdolReaderConfig, read_idol_root
+
+        cfg = IdolReaderConfig(**(self.hparams.reader or {}))
+        return read_idol_root(self.root, buildings=list(self.hparams.buildings), splits=list(splits), cfg=cfg)
+
+    def setup(self, stage: Optional[str] = None) -> None:
+        if self._loaded:
+            return
+        hp = self.hparams
+        fit_pool = self._read(hp.fit_splits, hp.fit_trials)
+        test_pool = self._read(hp.test_splits, hp.test_trials)
+        fit_names = {t.meta.name for t in fit_pool}
+        shared = [t for t in test_pool if t.meta.name in fit_names]
+        fit_only = [t for t in fit_pool if t.meta.name not in {s.meta.name for s in shared}]
+        shared_fit, shared_test = _every_kth(shared, hp.test_fraction)
+        self.test_trajectories = [t for t in test_pool if t.meta.name not in fit_names] + shared_test
+        fit, self.val_trajectories = _every_kth(fit_only + shared_fit, hp.val_fraction)
+        self.fit_trajectories = fit
+        if not fit:
+            raise ValueError(f"{self.root}: no trajectories to fit on for buildings {list(hp.buildings)} "
+                             f"and splits {list(hp.fit_splits)}")
+        self._loaded = True
+        if stage in ("fit", "validate", None):
+            self._train_set = WindowDataset(self._arrays(fit), window=hp.window, stride=hp.stride)
+            log.info("fit %d, val %d, test %d trajectories; %d training windows", len(fit),
+                     len(self.val_trajectories), len(self.test_trajectories), len(self._train_set))
+
+    # ---------------------------------------------------------------------- calibration
+    @staticmethod
+    def _calibration_key(traj: Trajectory) -> str:
+        return f"{traj.meta.dataset}/building{traj.meta.building}"
+
+    def _fit_calibrations(self, trajectories: list[Trajectory]) -> dict[str, MagCalibration]:
+        """One ellipsoid fit per building: on the calibration segments of its fit trajectories
+        when any has one (``calibration=auto``), else on all their samples."""
+        if self.hparams.calibration == "none":
+            return {}
+        groups: dict[str, list[Trajectory]] = {}
+        for traj in trajectories:
+            groups.setdefault(self._calibration_key(traj), []).append(traj)
+        out = {}
+        for key, group in groups.items():
+            marked = [t for t in group if t.meta.calibration is not None]
+            parts = []
+            if marked and self.hparams.calibration == "auto":
+                for traj in marked:
+                    t0, t1 = traj.meta.calibration
+                    parts.append(traj.mag[(traj.t >= t0) & (traj.t <= t1)])
+            else:
+                parts = [traj.mag for traj in group]
+            samples = np.concatenate(parts)
+            out[key] = fit_ellipsoid(samples[np.isfinite(samples).all(axis=1)])
+            log.info("magnetometer calibration %s from %d samples (%s)", key, len(samples),
+                     "calibration segments" if marked and self.hparams.calibration == "auto" else "all samples")
+        return out
+
+    def calibrate(self, traj: Trajectory) -> np.ndarray:
+        """Calibrated magnetometer of ``traj`` (unit sphere), with the calibration of its building.
+
+        Calibrations come from a checkpoint (``load_state_dict``) or are fitted on the fit
+        trajectories at first use.
+        """
+        if self.hparams.calibration == "none":
+            return traj.mag / 50.0
+        if not self.calibrations:
+            self.calibrations = self._fit_calibrations(self.fit_trajectories)
+        key = self._calibration_key(traj)
+        if key not in self.calibrations:
+            raise KeyError(f"{traj.meta.source}: no magnetometer calibration for {key}; "
+                           f"calibrations exist for {sorted(self.calibrations)}")
+        return np.asarray(self.calibrations[key].apply(traj.mag))
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"calibrations": {k: c.to_dict() for k, c in self.calibrations.items()}}
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        self.calibrations = {k: MagCalibration.from_dict(v) for k, v in state_dict["calibrations"].items()}
+
+    # ------------------------------------------------------------------------- datasets
+    def _arrays(self, trajectories: list[Trajectory]) -> dict[str, list[np.ndarray]]:
+        xs, qs, masks = [], [], []
+        for traj in trajectories:
+            valid = valid_orientation_mask(traj)
+            x = orientation_inputs(traj, self.calibrate(traj))
+            valid &= np.isfinite(x).all(axis=1)
+            q = np.where(valid[:, None], traj.q_gt, np.array([1.0, 0.0, 0.0, 0.0])).astype(np.float32)
+            xs.append(np.nan_to_num(x))
+            qs.append(q)
+            masks.append(valid)
+        return {"x": xs, "q": qs, "mask": masks}
+
+    def _whole(self, trajectories: list[Trajectory]) -> TrajectoryDataset:
+        return TrajectoryDataset([t.meta.name for t in trajectories], [t.t for t in trajectories],
+                                 self._arrays(trajectories))
+
+    @property
+    def train_set(self) -> WindowDataset:
+        if self._train_set is None:
+            raise RuntimeError("call setup() first")
+        return self._train_set
+
+    def train_dataloader(self) -> DataLoader:
+        hp = self.hparams
+        return DataLoader(self.train_set, batch_size=hp.batch_size, shuffle=True, drop_last=False,
+                          num_workers=hp.num_workers, pin_memory=hp.pin_memory,
+                          persistent_workers=hp.num_workers > 0)
+
+    def _whole_loader(self, trajectories: list[Trajectory]) -> DataLoader:
+        return DataLoader(self._whole(trajectories), batch_size=1, shuffle=False, collate_fn=collate_single,
+                          num_workers=0)
+
+    def val_dataloader(self) -> DataLoader:
+        return self._whole_loader(self.val_trajectories or self.fit_trajectories[:1])
+
+    def test_dataloader(self) -> DataLoader:
+        return self._whole_loader(self.test_trajectories)

@@ -1,0 +1,10 @@
+"""Physically grounded IDOL-like data simulator (DESIGN §2.3).
+
+Entry points: :func:`simulate_dataset` writes a dataset in the real IDOL layout, and
+:func:`realism_report` measures and plots how realistic one is.
+"""
+from idol_lightning.data.simulator.dataset import SIMULATION_FILE, simulate_dataset, simulate_recording
+from idol_lightning.data.simulator.figures import realism_report
+from idol_lightning.data.simulator.presets import PRESETS, get_preset
+
+__all__ = ["PRESETS", "SIMULATION_FILE", "get_preset", "realism_report", "simulate_dataset", "simulate_recording"]

@@ -1,0 +1,179 @@
+"""Simulate a whole IDOL-like dataset: motion → sensors → phone API filter → ground truth → files.
+
+Frames of what is written (the IDOL conventions, ``idol_layout``): the shared world frame (z up) is
+each building's frame rotated by ``BUILDING_YAW`` about z; positions are shifted so that every
+recording starts at x-y (0, 0) (the shift is kept in ``simulation.json`` as ``origin_xy``).
+``orient*`` is the rig's orientation, ``q_world_rig = q_world_phone ⊗ q(R_STENCIL_PHONE)⁻¹``; the
+ground truth carries the rig's own error (low-pass, ≈1.5° RMS orientation, ≈10 cm RMS position).
+``simulation.json`` at the root records the preset, seed and per-recording sensor parameters
+(hard/soft iron, API frame) so that the realism report can compare against the truth.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import shutil
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from idol_lightning.data.idol_layout import (
+    ACC_SIGN_COREMOTION, API_ORIENT, BUILDINGS, GT_ORIENT, GT_POS, PHONE_ACC, PHONE_GYR, PHONE_MAG,
+    R_STENCIL_PHONE, RIG_ACC, RIG_GYR, SPLITS, STANDARD_GRAVITY, TIMESTAMP,
+)
+from idol_lightning.data.simulator.api_filter import api_orientation
+from idol_lightning.data.simulator.buildings import Building, make_building
+from idol_lightning.data.simulator.motion import DT, RATE, simulate_motion
+from idol_lightning.data.simulator.noise import smooth_noise
+from idol_lightning.data.simulator.presets import get_preset
+from idol_lightning.data.simulator.sensors import (
+    PHONE_IMU, RIG_IMU, Magnetometer, imu_readings, magnetometer_readings, make_phone_magnetometer,
+)
+from idol_lightning.data.simulator.subjects import Subject, make_subjects, subject_pool
+from idol_lightning.data.simulator.writer import folder_path, write_metadata, write_recording
+from idol_lightning.geometry.quaternion import from_rotmat, from_rotvec, from_yaw, normalize, quat_conj, quat_mul
+
+SIMULATION_FILE = "simulation.json"
+EPOCH0 = 1_580_720_400.0  # s, 2020-02-03 09:00 UTC: the first recording's start
+GT_ORIENT_RMS = np.deg2rad(1.5)  # rad, rig orientation error (all axes together)
+GT_POS_RMS = 0.10  # m, rig position error (all axes together)
+TIMESTAMP_JITTER = 2e-4  # s, ± logging jitter of the timestamps
+API_HARD_IRON_ERROR = 2.0  # µT per axis, residual of the phone's own hard-iron calibration
+HARD_IRON_DRIFT = 3.0  # µT per axis, change of the phone's hard iron between recordings
+
+
+def stencil_phone_quaternion() -> np.ndarray:
+    """``q(R_STENCIL_PHONE)`` after projecting the published matrix onto SO(3) (SVD)."""
+    u, _, vt = np.linalg.svd(R_STENCIL_PHONE)
+    r = u @ np.diag([1.0, 1.0, np.linalg.det(u @ vt)]) @ vt
+    return from_rotmat(r)
+
+
+def simulate_recording(building: Building, subject: Subject, duration: float, rng: np.random.Generator,
+                       magnetometer: Magnetometer, t0: float, calibration_s: float = 0.0) -> tuple[dict, dict]:
+    """One recording: ``(columns, record)`` with the IDOL columns and a JSON-ready description."""
+    motion = simulate_motion(building, subject, duration, rng, calibration_s)
+    n = len(motion.t)
+    magnetometer = dataclasses.replace(magnetometer, hard_iron=magnetometer.hard_iron + rng.normal(0.0, HARD_IRON_DRIFT, 3))
+    acc, gyr = imu_readings(motion.specific_force, motion.omega, PHONE_IMU, rng)
+    mag = magnetometer_readings(motion.q, building.field(motion.p), magnetometer, rng)
+    hard_iron_estimate = magnetometer.hard_iron + rng.normal(0.0, API_HARD_IRON_ERROR, 3)
+    api_yaw = float(rng.uniform(-np.pi, np.pi))
+    q_api = api_orientation(gyr, acc, mag, hard_iron_estimate, api_yaw)
+
+    q_sp = stencil_phone_quaternion()
+    r_sp = R_STENCIL_PHONE
+    rig_acc, rig_gyr = imu_readings(motion.specific_force @ r_sp.T, motion.omega @ r_sp.T, RIG_IMU, rng)
+
+    q_world_phone = quat_mul(from_yaw(np.array(building.yaw)), motion.q)
+    gt_error = GT_ORIENT_RMS / np.sqrt(3.0) * smooth_noise(rng, n, 1.0 * RATE, 3)
+    q_rig = normalize(quat_mul(quat_mul(q_world_phone, from_rotvec(gt_error)), quat_conj(q_sp)))
+    p_world = building.to_world(motion.p) + GT_POS_RMS / np.sqrt(3.0) * smooth_noise(rng, n, 1.5 * RATE, 3)
+    origin = p_world[0, :2].copy()
+    p_world[:, :2] -= origin
+
+    t = t0 + np.arange(n) * DT + rng.uniform(-TIMESTAMP_JITTER, TIMESTAMP_JITTER, n)
+    columns = {TIMESTAMP: t}
+    columns.update(zip(GT_ORIENT, q_rig.T))
+    columns.update(zip(GT_POS, p_world.T))
+    columns.update(zip(API_ORIENT, q_api.T))
+    columns.update(zip(PHONE_ACC, (acc / (ACC_SIGN_COREMOTION * STANDARD_GRAVITY)).T))
+    columns.update(zip(PHONE_GYR, gyr.T))
+    columns.update(zip(PHONE_MAG, mag.T))
+    columns.update(zip(RIG_ACC, rig_acc.T))
+    columns.update(zip(RIG_GYR, rig_gyr.T))
+    calibration = None if motion.calibration is None else [t0 + motion.calibration[0], t0 + motion.calibration[1]]
+    record = {
+        "subject": subject.subject_id,
+        "duration_s": float(n * DT),
+        "origin_xy": origin.tolist(),
+        "calibration": calibration,
+        "walking": [t0 + motion.walking[0], t0 + motion.walking[1]],
+        "hard_iron": magnetometer.hard_iron.tolist(),
+        "soft_iron": magnetometer.soft_iron.tolist(),
+        "api_hard_iron_estimate": hard_iron_estimate.tolist(),
+        "api_frame_yaw": api_yaw,
+    }
+    return columns, record
+
+
+def _prepare_output(out_dir: Path) -> None:
+    """Create ``out_dir``; replace a previous simulation there, refuse to mix with other files."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if (out_dir / SIMULATION_FILE).exists():
+        for b in BUILDINGS:
+            shutil.rmtree(out_dir / f"building{b}", ignore_errors=True)
+        (out_dir / SIMULATION_FILE).unlink()
+    elif any(out_dir.iterdir()):
+        raise FileExistsError(f"{out_dir}: not empty and not a previous simulation (no {SIMULATION_FILE}); "
+                              "choose an empty folder")
+
+
+def simulate_dataset(out_dir: Path, preset: str = "mini", seed: int = 0) -> dict:
+    """Write a simulated dataset in the IDOL layout to ``out_dir``; returns a summary.
+
+    Same ``(preset, seed)`` → byte-identical files. The summary holds the number of files, hours
+    per ``building{b}`` and split, total hours and the seconds taken. Torch runs single-threaded
+    meanwhile (its per-call threading costs more than it gains on these elementwise operations).
+    """
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        return _simulate_dataset(Path(out_dir), preset, seed)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _simulate_dataset(out_dir: Path, preset: str, seed: int) -> dict:
+    start = time.perf_counter()
+    spec = get_preset(preset)
+    _prepare_output(out_dir)
+    subjects = make_subjects(seed)
+    phone = make_phone_magnetometer(np.random.default_rng(np.random.SeedSequence([seed, 4])))
+    buildings: dict[int, Building] = {}
+    records: dict[str, dict] = {}
+    hours: dict[str, dict[str, float]] = {}
+    for b, split in spec.folders:
+        building = buildings[b] = make_building(b, seed)
+        rng = np.random.default_rng(np.random.SeedSequence([seed, 3, b, SPLITS.index(split)]))
+        pool = subject_pool(split)
+        n_files = spec.files[(b, split)]
+        order = rng.permutation(np.resize(pool, n_files))
+        # Stratified lengths: spread over the preset's range, so folder totals stay near n × mean.
+        lo, hi = spec.duration_s
+        durations = lo + (hi - lo) * (rng.permutation(n_files) + rng.uniform(size=n_files)) / n_files
+        folder = folder_path(out_dir, b, split)
+        metadata = {}
+        folder_hours = hours.setdefault(f"building{b}", {})
+        folder_hours[split] = 0.0
+        for i, (sid, duration) in enumerate(zip(order, durations)):
+            file_rng = np.random.default_rng(np.random.SeedSequence([seed, 3, b, SPLITS.index(split), i + 1]))
+            calibration_s = spec.calibration_s if (len(records) % 3 == 0) else 0.0
+            t0 = EPOCH0 + 3600.0 * len(records) + float(file_rng.uniform(0.0, 600.0))
+            columns, record = simulate_recording(building, subjects[int(sid)], float(duration), file_rng, phone, t0,
+                                                 calibration_s)
+            write_recording(folder / f"{i}.feather", columns)
+            metadata[str(i)] = (int(sid), record["calibration"])
+            records[f"building{b}/{split}/{i}"] = record
+            folder_hours[split] += record["duration_s"] / 3600.0
+        write_metadata(folder, metadata)
+    description = {
+        "generator": "idol_lightning.data.simulator",
+        "preset": spec.name,
+        "seed": seed,
+        "buildings": {f"building{b}": {"yaw": bd.yaw, "extent_m": list(bd.extent), "corridor_length_m": bd.corridor_length,
+                                       "earth_field_uT": bd.earth_field.tolist()} for b, bd in buildings.items()},
+        "recordings": records,
+    }
+    (out_dir / SIMULATION_FILE).write_text(json.dumps(description, indent=1) + "\n")
+    return {
+        "out_dir": str(out_dir),
+        "preset": spec.name,
+        "seed": seed,
+        "files": len(records),
+        "hours": hours,
+        "total_hours": float(sum(sum(h.values()) for h in hours.values())),
+        "seconds": time.perf_counter() - start,
+    }
