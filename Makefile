@@ -6,6 +6,8 @@ PRESET ?= mini
 SEED ?= 0
 DATA ?= data/sim-$(PRESET)-seed$(SEED)
 ARGS ?=
+# Torch threads for training: one is fastest for these small LSTMs on a shared 2-core machine.
+THREADS ?= 1
 
 .PHONY: install train test test-all data validate realism sweep bench clean help
 
@@ -22,7 +24,7 @@ $(VENV)/.installed: pyproject.toml
 install: $(VENV)/.installed  ## create .venv and install the project (torch CPU first)
 
 train: install  ## main job: simulate PRESET if absent, train OrientNet, test it, print the numbers
-	WANDB_MODE=offline $(PY) train.py data.simulate.preset=$(PRESET) data.simulate.seed=$(SEED) $(ARGS)
+	OMP_NUM_THREADS=$(THREADS) WANDB_MODE=offline $(PY) train.py data.simulate.preset=$(PRESET) data.simulate.seed=$(SEED) $(ARGS)
 
 test: install  ## the default test suite (under 10 minutes on 2 cores)
 	WANDB_MODE=disabled $(PY) -m pytest -q
@@ -41,7 +43,7 @@ realism: install  ## regenerate the simulator realism figures of the README (doc
 	$(VENV)/bin/idol-data realism --root $(DATA) --out docs/figures
 
 sweep: install  ## a named multirun sweep from sweeps/, e.g. make sweep SWEEP=orientnet_lr
-	WANDB_MODE=offline $(PY) train.py -m --config-dir sweeps +sweep=$(SWEEP) $(ARGS)
+	OMP_NUM_THREADS=$(THREADS) WANDB_MODE=offline $(PY) train.py -m --config-dir sweeps +sweep=$(SWEEP) $(ARGS)
 
 bench: install  ## speed benchmarks against DESIGN §8 (simulates PRESET in a temp dir, prints a table)
 	$(PY) benchmarks/bench.py --preset $(PRESET) $(ARGS)

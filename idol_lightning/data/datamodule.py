@@ -17,6 +17,7 @@ from typing import Any, Optional, Sequence
 
 import lightning as L
 import numpy as np
+from omegaconf import DictConfig, ListConfig, OmegaConf
 from torch.utils.data import DataLoader
 
 from idol_lightning.calibration.magnetometer import MagCalibration, fit_ellipsoid
@@ -25,6 +26,11 @@ from idol_lightning.data.trajectory import Trajectory
 from idol_lightning.data.windows import TrajectoryDataset, WindowDataset, collate_single
 
 log = logging.getLogger(__name__)
+
+
+def _plain(value: Any) -> Any:
+    """OmegaConf containers → plain lists and dicts; anything else unchanged."""
+    return OmegaConf.to_container(value, resolve=True) if isinstance(value, (DictConfig, ListConfig)) else value
 
 
 def _every_kth(items: list, fraction: float) -> tuple[list, list]:
@@ -64,6 +70,9 @@ class OrientationDataModule(L.LightningDataModule):
         if root is None:
             raise ValueError("data.root is not set: pass data.root=/path/to/idol (the IDOL dataset, Zenodo "
                              "record 4484093) or create one with `idol-data simulate --preset mini --out DIR`")
+        # Plain containers only, so checkpoints load with torch's weights_only (Hydra passes OmegaConf ones).
+        buildings, fit_splits, test_splits = _plain(buildings), _plain(fit_splits), _plain(test_splits)
+        fit_trials, test_trials, simulate, reader = _plain(fit_trials), _plain(test_trials), _plain(simulate), _plain(reader)
         self.save_hyperparameters(logger=False)
         self.root = Path(root)
         self.calibrations: dict[str, MagCalibration] = {}
