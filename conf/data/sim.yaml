@@ -13,7 +13,7 @@ test_trials: null
 test_fraction: 0.3
 val_fraction: 0.2
 window: 400          # samples (4 s at 100 Hz)
-stride: 200
+stride: 100          # a window every second: ~30 steps per epoch on mini building 1
 batch_size: 64
 num_workers: 0
 pin_memory: false
