@@ -9,7 +9,7 @@ ARGS ?=
 # Torch threads for training: one is fastest for these small LSTMs on a shared 2-core machine.
 THREADS ?= 1
 
-.PHONY: install train test test-all data validate realism sweep bench clean help
+.PHONY: install train test test-all data validate realism sweep bench table1 broad clean help
 
 help:  ## list the targets
 	@grep -E '^[a-z0-9_-]+:.*##' $(MAKEFILE_LIST) | sed 's/:.*##/\t/'
@@ -44,6 +44,16 @@ realism: install  ## regenerate the simulator realism figures of the README (doc
 
 sweep: install  ## a named multirun sweep from sweeps/, e.g. make sweep SWEEP=orientnet_lr
 	OMP_NUM_THREADS=$(THREADS) WANDB_MODE=offline $(PY) train.py -m --config-dir sweeps +sweep=$(SWEEP) $(ARGS)
+
+T1 := outputs/table1/$(PRESET)
+table1: install  ## Table 1: OrientNet and Brossard per building, every orientation method, markdown + CSV in outputs/table1/PRESET
+	OMP_NUM_THREADS=$(THREADS) WANDB_MODE=offline $(PY) train.py -m +experiment=table1_orientnet building=b1,b2,b3 data.simulate.preset=$(PRESET) hydra.sweep.dir=$(T1)/orientnet $(ARGS)
+	OMP_NUM_THREADS=$(THREADS) WANDB_MODE=offline $(PY) train.py -m +experiment=table1_brossard building=b1,b2,b3 data.simulate.preset=$(PRESET) hydra.sweep.dir=$(T1)/brossard $(ARGS)
+	$(VENV)/bin/idol-eval table1 --orientnet-runs $(T1)/orientnet --brossard-runs $(T1)/brossard --out $(T1) --cross-building
+
+broad: install  ## the Table-1 comparison on real BROAD recordings (outputs/broad)
+	OMP_NUM_THREADS=$(THREADS) WANDB_MODE=offline $(PY) train.py +experiment=orientnet_broad hydra.run.dir=outputs/broad/orientnet $(ARGS)
+	$(VENV)/bin/idol-eval table1 --orientnet-runs outputs/broad/orientnet --out outputs/broad
 
 bench: install  ## speed benchmarks against DESIGN §8 (simulates PRESET in a temp dir, prints a table)
 	$(PY) benchmarks/bench.py --preset $(PRESET) $(ARGS)

@@ -2,6 +2,7 @@
 
     idol-eval ckpt_path=outputs/train/runs/<run>/checkpoints/last.ckpt [data=... building=...]
     idol-eval score --data DIR --pred DIR [--out DIR] [--dataset idol|broad] [--align start] [--allow-missing]
+    idol-eval table1 --orientnet-runs DIR [--brossard-runs DIR] --out DIR [--cross-building]
 """
 from __future__ import annotations
 
@@ -56,4 +57,8 @@ def score_main(argv: list[str]) -> int:
 def main() -> None:
     if len(sys.argv) > 1 and sys.argv[1] == "score":
         sys.exit(score_main(sys.argv[2:]))
+    if len(sys.argv) > 1 and sys.argv[1] == "table1":
+        from idol_lightning.cli.table1 import table1_main
+
+        sys.exit(table1_main(sys.argv[2:]))
     _evaluate_checkpoint()
