@@ -15,7 +15,7 @@ import yaml
 from idol_lightning.utils.run_metadata import data_fingerprint
 
 REPO = Path(__file__).resolve().parents[1]
-TINY = ["data.batch_size=8", "data.window=100", "model.hidden_size=8", "model.head_width=8", "model.dropout=0.3",
+TINY = ["data.batch_size=8", "data.window=100", "data.stride=200", "model.hidden_size=8", "model.head_width=8", "model.dropout=0.3",
         "trainer.max_epochs=2", "trainer.limit_val_batches=1", "trainer.num_sanity_val_steps=0", "logger=csv",
         "trainer.log_every_n_steps=1", "seed=7", "test=false"]
 

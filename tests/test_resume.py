@@ -35,7 +35,7 @@ class PauseAtStep(L.Callback):
 
 
 # 50 tiny windows in batches of 8: 7 steps per epoch, 14 in all; last.ckpt every 2 steps.
-TINY = ["data.batch_size=8", "data.window=100", "model.hidden_size=8", "model.head_width=8",
+TINY = ["data.batch_size=8", "data.window=100", "data.stride=200", "model.hidden_size=8", "model.head_width=8",
         "model.dropout=0.3",  # in-step randomness, so the per-batch reseeding is exercised too
         "trainer.max_epochs=2", "trainer.limit_val_batches=1", "trainer.num_sanity_val_steps=0",
         "callbacks.last_checkpoint.every_n_train_steps=2", "logger=csv", "test=false"]
