@@ -9,6 +9,8 @@ import torch
 
 from idol_lightning.geometry import boxplus, from_rotvec, from_yaw, quat_mul, quat_rotate
 from idol_lightning.metrics import (
+    align_heading,
+    heading_offset,
     ATE,
     DRTE,
     TRTE,
@@ -256,6 +258,27 @@ def test_align_orientation_removes_a_constant_world_offset_only():
     err = orientation_errors(q_gt, align_orientation(drifting, q_gt))
     assert err[0] < 1e-7 and err[-1] == pytest.approx(0.5, abs=1e-9)  # drift is not fitted away
     assert isinstance(align_orientation(torch.tensor(q_est), torch.tensor(q_gt)), torch.Tensor)
+
+
+def test_heading_offset_recovers_a_frame_heading_and_leaves_errors():
+    q_gt = random_quats(200)
+    q_est = quat_mul(from_yaw(np.array(2.9)), q_gt)  # another z-up frame: a heading apart
+    assert heading_offset(q_est, q_gt) == pytest.approx(-2.9, abs=1e-9)
+    assert np.allclose(orientation_errors(q_gt, align_heading(q_est, q_gt)), 0.0, atol=1e-7)
+    # Per trajectory over leading dimensions, masked steps ignored (here: garbage in them).
+    batch_est = np.stack([q_est, quat_mul(from_yaw(np.array(-0.4)), q_gt)])
+    mask = np.ones((2, 200), dtype=bool)
+    mask[:, :50] = False
+    batch_est[:, :50] = random_quats(50)
+    np.testing.assert_allclose(heading_offset(batch_est, np.stack([q_gt, q_gt]), mask), [-2.9, 0.4], atol=1e-9)
+    # A heading drift is fitted only by its mean: the ends keep half the drift each.
+    drifting = quat_mul(from_yaw(np.linspace(-0.3, 0.3, 200)), q_gt)
+    err = orientation_errors(q_gt, align_heading(drifting, q_gt))
+    assert err[0] == pytest.approx(0.3, abs=1e-6) and err[-1] == pytest.approx(0.3, abs=1e-6)
+    # A tilt of the estimate's frame is no heading: it is not removed.
+    tilted = quat_mul(from_rotvec(np.array([0.2, 0.0, 0.0])), q_gt)
+    assert np.allclose(orientation_errors(q_gt, align_heading(tilted, q_gt)), 0.2, atol=0.02)
+    assert isinstance(align_heading(torch.tensor(q_est), torch.tensor(q_gt)), torch.Tensor)
 
 
 def test_align_position_translation_and_initial_yaw():

@@ -106,7 +106,7 @@ def test_table_numbers_are_the_scorers(run):
             assert float(csv_rows[name][key]) == value  # the CSV keeps full precision
     md = result["tables"]["markdown"].read_text()
     assert f"| tilted | {result['rows']['tilted']['building1']:.4f} |" in md
-    assert "Data: synthetic." in md and "orientnet: none" in md and "api: start" in md
+    assert "Data: synthetic." in md and "orientnet: none" in md and "api: heading" in md
 
 
 def test_errors_and_alignment_per_method(run, trajectories):

@@ -114,9 +114,12 @@ def test_every_method_returns_unit_quaternions_of_length_n(traj, checkpoint):
 
 def test_alignment_is_a_property_of_the_method(checkpoint):
     aligns = {m.name: m.align for m in all_methods(checkpoint)}
-    assert aligns == {"api": "start", "gyro": "none", "madgwick": "start", "mahony": "start", "muse": "start",
-                      "vqf": "start", "orientnet": "none", "orientnet_ekf": "none"}
+    assert aligns == {"api": "heading", "gyro": "none", "madgwick": "heading", "mahony": "heading",
+                      "muse": "heading", "vqf": "heading", "orientnet": "none", "orientnet_ekf": "none"}
     assert om.BrossardMethod.align == "none"
+    assert om.ClassicalMethod("vqf", align="start").align == "start"  # configurable per method
+    with pytest.raises(ValueError, match="align must be one of"):
+        om.ApiMethod(align="fit")
 
 
 def test_relative_methods_start_from_the_true_orientation():

@@ -251,10 +251,33 @@ def test_alignment_by_the_start_only(tmp_path):
     aligned = score([traj], tmp_path, align="start_yaw", window_s=1.0)["trajectories"]["a"]
     assert aligned["orient_rmse"] < 1e-7 and aligned["ate"] < 1e-9 and aligned["t_rte"] < 1e-9
     write_prediction(prediction_path(tmp_path, "a"), traj.t, pos=p_est)
-    with pytest.raises(ValueError, match="start_yaw' needs orientations"):
+    with pytest.raises(ValueError, match="'start_yaw' needs orientations"):
         score([traj], tmp_path, align="start_yaw")
     with pytest.raises(ValueError, match="align must be one of"):
         score([traj], tmp_path, align="fit")
+
+
+def test_heading_alignment_removes_a_frame_heading_but_no_error(tmp_path):
+    traj = trajectory("a", n=500)
+    world = from_yaw(np.array(-2.5))
+    # The estimate starts with a 0.8 rad heading transient that decays within 50 steps, then is exact
+    # in its own frame (a filter whose first magnetometer sample was distorted).
+    transient = from_yaw(0.8 * np.exp(-np.arange(500) / 10.0))
+    q_est = quat_mul(world, quat_mul(transient, traj.q_gt))
+    p_est = quat_rotate(world, traj.p_gt) + [4.0, 1.0, 0.0]
+    write_prediction(prediction_path(tmp_path, "a"), traj.t, pos=p_est, q=q_est)
+    start = score([traj], tmp_path, align="start", window_s=1.0)["trajectories"]["a"]
+    heading = score([traj], tmp_path, align="heading", window_s=1.0)["trajectories"]["a"]
+    assert start["orient_rmse"] > 0.7  # the transient became a constant error
+    assert heading["orient_rmse"] < 0.2 and heading["ate"] < 1.0
+    # A tilt error is not a frame heading: it stays.
+    tilt = quat_mul(np.array([np.cos(0.15), np.sin(0.15), 0.0, 0.0]), traj.q_gt)
+    write_prediction(prediction_path(tmp_path, "a"), traj.t, pos=traj.p_gt, q=quat_mul(world, tilt))
+    tilted = score([traj], tmp_path, align="heading", window_s=1.0)["trajectories"]["a"]
+    assert tilted["orient_rmse"] == pytest.approx(0.3, abs=0.02)
+    write_prediction(prediction_path(tmp_path, "a"), traj.t, pos=p_est)
+    with pytest.raises(ValueError, match="'heading' needs orientations"):
+        score([traj], tmp_path, align="heading")
 
 
 def test_missing_and_unmatched_predictions(tmp_path, dataset):

@@ -8,6 +8,9 @@
 # checkpoint is given), else a fit on the whole trajectory | checkpoint = always the model's |
 # none = the readings as they are. No baseline gets a worse calibration than the model.
 # checkpoint: null is filled per building by table1(); learned methods without one are skipped.
+# align (optional, any method): how its output meets the ground truth's frame; API and classical
+# filters default to heading (one heading offset per trajectory, BROAD's convention), the relative
+# and learned methods to none; start = DESIGN §5's single-step alignment at the first sample.
 api:
   _target_: idol_lightning.evaluation.orientation_methods.ApiMethod
 gyro:

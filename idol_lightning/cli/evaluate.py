@@ -41,8 +41,9 @@ def score_main(argv: list[str]) -> int:
     parser.add_argument("--pred", required=True, type=Path, help="folder of <trajectory name>.feather predictions")
     parser.add_argument("--out", type=Path, default=None, help="where metrics.json / metrics.md go (default: --pred)")
     parser.add_argument("--dataset", choices=["idol", "broad"], default="idol")
-    parser.add_argument("--align", choices=["none", "start", "start_yaw"], default="none",
-                        help="align estimates in another frame once, at the first scored step")
+    parser.add_argument("--align", choices=["none", "start", "start_yaw", "heading"], default="none",
+                        help="align estimates in another frame: once at the first scored step (start, start_yaw) or by "
+                             "one heading offset per trajectory (heading)")
     parser.add_argument("--allow-missing", action="store_true",
                         help="score only the trajectories that have a prediction file")
     args = parser.parse_args(argv)

@@ -34,7 +34,7 @@ from idol_lightning.evaluation.orientation_methods import (
 )
 from idol_lightning.evaluation.predictions import prediction_path, write_prediction
 from idol_lightning.evaluation.scorer import ALL, score, write_report
-from idol_lightning.metrics import SIGMA_LEVELS, align_orientation, error_stats, orientation_errors
+from idol_lightning.metrics import SIGMA_LEVELS, align_heading, align_orientation, error_stats, orientation_errors
 
 log = logging.getLogger(__name__)
 
@@ -50,7 +50,8 @@ def aligned_errors(traj: Trajectory, q: np.ndarray, align: str) -> np.ndarray:
     """Per-step angle error (rad) of ``q (N, 4)`` as the scorer computes it; NaN where not scored.
 
     Scored steps have a finite ground truth and lie inside ``traj.mask``; ``align="start"`` (and
-    ``"start_yaw"``) aligns once at the first scored step.
+    ``"start_yaw"``) aligns once at the first scored step, ``"heading"`` by the heading offset
+    over the scored steps.
     """
     valid = np.isfinite(traj.q_gt).all(axis=1)
     if traj.mask is not None:
@@ -58,7 +59,9 @@ def aligned_errors(traj: Trajectory, q: np.ndarray, align: str) -> np.ndarray:
     errors = np.full(len(traj), np.nan)
     if not valid.any():
         return errors
-    if align != "none":
+    if align == "heading":
+        q = align_heading(q, traj.q_gt, valid)
+    elif align != "none":
         q = align_orientation(q, traj.q_gt, at=int(np.argmax(valid)))
     errors[valid] = orientation_errors(traj.q_gt[valid], q[valid]).numpy()
     return errors
@@ -194,8 +197,9 @@ def run_orientation_benchmark(trajectories: Sequence[Trajectory], methods: Seque
                  seconds[method.name])
     groups = sorted({group_by(t.meta) for t in trajectories})
     aligns = ", ".join(f"{m.name}: {m.align}" for m in methods if m.name in rows)
-    all_notes = [f"Alignment to the ground truth ({aligns}): 'start' aligns once by the initial orientation, "
-                 f"'none' scores the output as it is.", *(f"Skipped: {k} ({v})." for k, v in skipped.items()),
+    all_notes = [f"Alignment to the ground truth ({aligns}): 'heading' rotates the estimate about the vertical "
+                 f"by one heading offset per trajectory (the circular mean over its steps), 'start' aligns once "
+                 f"by the initial orientation, 'none' scores the output as it is.", *(f"Skipped: {k} ({v})." for k, v in skipped.items()),
                  *notes]
     tables = write_table(rows, groups, out_dir, all_notes)
     figures = _figures(out_dir, scores, example_traj, example_out)

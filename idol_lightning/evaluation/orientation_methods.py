@@ -3,9 +3,15 @@
 A method is a callable object ``method(traj) -> MethodOutput`` with a ``name`` and an ``align``
 mode that the benchmark passes to the scorer:
 
-- ``"start"``: the estimate lives in the method's own world frame (the phone's CoreMotion frame, a
-  filter's magnetic-north ENU frame) and is aligned once, by the initial orientation (never fitted
-  over the trajectory): API, Madgwick, Mahony, VQF, MUSE.
+- ``"heading"``: the estimate lives in the method's own z-up world frame (the phone's CoreMotion
+  frame, a filter's magnetic-north ENU frame), which differs from the ground truth's by a heading
+  only; it is rotated about the vertical by one heading offset per trajectory, the circular mean
+  over its steps (BROAD's convention): API, Madgwick, Mahony, VQF, MUSE. This departs from DESIGN
+  §5 ("aligned once by the initial orientation"): a single-step alignment turns the filter's
+  start-up transient (its first heading from one, possibly distorted, magnetometer sample; its
+  first tilt from one accelerometer sample in motion) into a constant error for the whole
+  trajectory, which penalised the baselines by up to 1.2 rad on ``mini``. The fitted heading only
+  favours them; ``align: start`` in ``conf/methods/orientation.yaml`` restores the old rule.
 - ``"none"``: the estimate is already in the ground truth's frame. Relative methods (gyro
   integration, Brossard et al.) start from the true initial orientation; OrientNet and
   OrientNet + EKF are absolute (trained to output the world frame) and must not be aligned.
@@ -42,6 +48,7 @@ from idol_lightning.baselines.orientation import MuseParams, gyro_integration, m
 from idol_lightning.baselines.orientation.brossard import brossard
 from idol_lightning.calibration.magnetometer import MagCalibration, calibration_samples, fit_ellipsoid
 from idol_lightning.data.trajectory import Trajectory
+from idol_lightning.evaluation.scorer import ALIGN_MODES
 from idol_lightning.metrics import align_orientation
 from idol_lightning.modules.gyro_denoising_module import GyroDenoisingModule
 
@@ -65,15 +72,19 @@ class OrientationMethod(ABC):
     """Base class: subclasses implement :meth:`estimate`; :meth:`__call__` checks and normalises."""
 
     name: str = "method"
-    align: ClassVar[str] = "start"  # one of the scorer's ALIGN_MODES
+    align: str = "heading"  # one of the scorer's ALIGN_MODES (module doc)
     # Kind of checkpoint the method needs (``ORIENTNET``, ``BROSSARD``), or None.
     needs_checkpoint: ClassVar[Optional[str]] = None
     # Kind of checkpoint the method uses when given one (filled in by ``instantiate_methods``).
     uses_checkpoint: ClassVar[Optional[str]] = None
 
-    def __init__(self, name: Optional[str] = None) -> None:
+    def __init__(self, name: Optional[str] = None, align: Optional[str] = None) -> None:
         if name is not None:
             self.name = name
+        if align is not None:
+            if align not in ALIGN_MODES:
+                raise ValueError(f"{type(self).__name__}: align must be one of {ALIGN_MODES}, got {align!r}")
+            self.align = align
 
     def unavailable(self, traj: Trajectory) -> Optional[str]:
         """Why the method cannot run on ``traj`` (a missing input), or None."""
@@ -137,7 +148,7 @@ class ApiMethod(OrientationMethod):
     """The phone's own estimate (CoreMotion), ``traj.q_api``, in its own reference frame."""
 
     name = "api"
-    align = "start"
+    align = "heading"
 
     def unavailable(self, traj: Trajectory) -> Optional[str]:
         return None if traj.q_api is not None else "the trajectory has no API orientation (q_api)"
@@ -187,11 +198,11 @@ class ClassicalMethod(OrientationMethod):
     trajectory's median rate on the field in µT.
     """
 
-    align = "start"
+    align = "heading"
     uses_checkpoint = ORIENTNET
 
     def __init__(self, filter: str, params: Optional[Mapping[str, Any]] = None, calibration: str = "auto",
-                 checkpoint: Optional[str] = None, name: Optional[str] = None) -> None:
+                 checkpoint: Optional[str] = None, name: Optional[str] = None, align: Optional[str] = None) -> None:
         if filter not in FILTERS:
             raise ValueError(f"ClassicalMethod: unknown filter {filter!r}; choose one of {sorted(FILTERS)}")
         if calibration not in CALIBRATION_POLICIES:
@@ -208,7 +219,7 @@ class ClassicalMethod(OrientationMethod):
             MuseParams(**self.params)  # validates the values now rather than on the first trajectory
         self.filter, self.calibration = filter, calibration
         self.checkpoint = None if checkpoint is None else str(checkpoint)
-        super().__init__(name if name is not None else filter)
+        super().__init__(name if name is not None else filter, align)
 
     def calibration_for(self, traj: Trajectory) -> Optional[MagCalibration]:
         """The calibration the policy picks for ``traj`` (None for ``"none"``)."""

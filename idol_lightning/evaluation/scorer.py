@@ -37,14 +37,19 @@ from idol_lightning.metrics import (
     TRTE,
     CovarianceCalibration,
     OrientationErrorStats,
+    align_heading,
     align_orientation,
     align_position,
+    heading_offset,
 )
 
 # "none": predictions are in the ground truth's frame; "start": orientations aligned by the first
 # scored step's orientation and positions translated to its position; "start_yaw": as "start",
-# and positions also rotated about z by the initial heading difference (needs orientations).
-ALIGN_MODES = ("none", "start", "start_yaw")
+# and positions also rotated about z by the initial heading difference (needs orientations);
+# "heading": orientations rotated about z by one heading offset, the circular mean over the
+# trajectory's scored steps (metrics.heading_offset: a z-up frame differs from the ground truth's
+# by a heading only), positions translated to the start and rotated by the same offset.
+ALIGN_MODES = ("none", "start", "start_yaw", "heading")
 READERS = {"idol": ("idol_lightning.data.idol_reader", "read_idol_root"),
            "broad": ("idol_lightning.data.broad_reader", "read_broad_root")}
 ALL = "all"
@@ -120,7 +125,9 @@ def _score_one(traj: Trajectory, pred: Prediction, align: str, targets: list[_Sc
     if pred.q is not None and traj.q_gt is not None:
         valid = base & np.isfinite(traj.q_gt).all(axis=1)
         q_est = pred.q
-        if align != "none" and valid.any():
+        if align == "heading" and valid.any():
+            q_est = align_heading(q_est, traj.q_gt, valid)
+        elif align != "none" and valid.any():
             q_est = align_orientation(q_est, traj.q_gt, at=_first(valid))
         sigma = None if pred.sigma is None else _t(pred.sigma)
         for s in targets:
@@ -131,10 +138,14 @@ def _score_one(traj: Trajectory, pred: Prediction, align: str, targets: list[_Sc
         valid = base & np.isfinite(p_gt[:, :2]).all(axis=1)
         p_est = pred.pos[:, :dims]
         if align != "none" and valid.any():
-            if align == "start_yaw" and (pred.q is None or traj.q_gt is None):
-                raise ValueError(f"{pred.source}: align='start_yaw' needs orientations in the prediction "
+            if align in ("start_yaw", "heading") and (pred.q is None or traj.q_gt is None):
+                raise ValueError(f"{pred.source}: align={align!r} needs orientations in the prediction "
                                  f"and the ground truth")
-            p_est = align_position(p_est, p_gt, pred.q, traj.q_gt, yaw=align == "start_yaw", at=_first(valid))
+            offset = None
+            if align == "heading":
+                offset = heading_offset(pred.q, traj.q_gt, base & np.isfinite(traj.q_gt).all(axis=1))
+            p_est = align_position(p_est, p_gt, pred.q, traj.q_gt, yaw=align == "start_yaw", at=_first(valid),
+                                   yaw_offset=offset)
         # Masked rows may hold NaN; metrics skip them through the mask.
         for s in targets:
             s.update_position(_t(p_est), _t(p_gt), _t(valid), _t(traj.t))

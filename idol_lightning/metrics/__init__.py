@@ -10,9 +10,11 @@ from idol_lightning.metrics.covariance import (
 from idol_lightning.metrics.orientation import (
     OrientationErrorStats,
     OrientationRMSE,
+    align_heading,
     align_orientation,
     error_cdf,
     error_stats,
+    heading_offset,
     orientation_errors,
     orientation_rmse,
     orientation_sums,
@@ -37,8 +39,8 @@ from idol_lightning.metrics.position import (
 
 __all__ = [
     "ATE", "DRTE", "SIGMA_LEVELS", "TRTE", "CovarianceCalibration", "OrientationErrorStats", "OrientationRMSE",
-    "align_orientation", "align_position", "ate", "ate_sums", "calibration_counts", "calibration_shares",
-    "distance_window_ends", "drte", "drte_sums", "error_cdf", "error_stats", "ideal_shares",
+    "align_heading", "align_orientation", "align_position", "ate", "ate_sums", "calibration_counts", "calibration_shares",
+    "distance_window_ends", "drte", "drte_sums", "error_cdf", "error_stats", "heading_offset", "ideal_shares",
     "orientation_errors", "orientation_rmse", "orientation_sums", "per_coordinate_rmse", "rte", "rte_sums",
     "sigma_from_cov", "time_window_ends", "trte", "trte_sums",
 ]

@@ -16,7 +16,7 @@ import torch
 from torchmetrics import Metric
 from torchmetrics.utilities import dim_zero_cat
 
-from idol_lightning.geometry import angle_error, quat_conj, quat_mul
+from idol_lightning.geometry import angle_error, from_yaw, quat_conj, quat_mul, yaw_of
 
 
 def _tensor(x, dtype=torch.float64) -> torch.Tensor:
@@ -89,6 +89,36 @@ def align_orientation(q_est, q_gt, at: int = 0):
     """
     offset = quat_mul(q_gt[..., at : at + 1, :], quat_conj(q_est[..., at : at + 1, :]))
     return quat_mul(offset, q_est)
+
+
+def heading_offset(q_est, q_gt, mask=None):
+    """The constant heading (rad) that best maps estimates into the ground truth's frame.
+
+    The circular mean over valid steps of the yaw of ``q_gt ⊗ q̂⁻¹`` (``(..., N, 4)`` each, optional
+    boolean ``mask (..., N)``; leading dimensions are separate trajectories). Two z-up frames differ
+    by a rotation about the vertical only (magnetic north or an arbitrary reference heading against
+    the ground truth's north), so this leaves every tilt error and every heading change in place.
+    It is BROAD's convention (Laidig et al. 2021, one heading offset per trial).
+    """
+    is_numpy = isinstance(q_est, np.ndarray)
+    q_est, q_gt = _tensor(q_est), _tensor(q_gt)
+    psi = yaw_of(quat_mul(q_gt, quat_conj(q_est)))
+    valid = torch.isfinite(psi)
+    if mask is not None:
+        valid &= _tensor(mask, torch.bool)
+    w = valid.to(psi.dtype)
+    psi = torch.where(valid, psi, torch.zeros_like(psi))
+    out = torch.atan2((w * torch.sin(psi)).sum(-1), (w * torch.cos(psi)).sum(-1))
+    return out.numpy() if is_numpy else out
+
+
+def align_heading(q_est, q_gt, mask=None):
+    """``R_z(ψ) ⊗ q̂`` with ψ = :func:`heading_offset` (numpy in, numpy out)."""
+    is_numpy = isinstance(q_est, np.ndarray)
+    q = _tensor(q_est)
+    psi = heading_offset(q, q_gt, mask)
+    out = quat_mul(from_yaw(psi)[..., None, :].expand_as(q), q)
+    return out.numpy() if is_numpy else out
 
 
 class OrientationRMSE(Metric):

@@ -179,22 +179,26 @@ def per_coordinate_rmse(gt, est, mask=None) -> torch.Tensor:
     return torch.sqrt(sum_sq / (2.0 * count))
 
 
-def align_position(p_est, p_gt, q_est=None, q_gt=None, yaw: bool = False, at: int = 0):
+def align_position(p_est, p_gt, q_est=None, q_gt=None, yaw: bool = False, at: int = 0, yaw_offset=None):
     """Bring an estimated trajectory into the ground-truth frame by its start, once (DESIGN §5).
 
     Translates ``p_est (..., N, D)`` so that ``p_est[at] = p_gt[at]``; with ``yaw`` it first rotates
     x-y about the start point by the initial heading difference ``yaw(q_gt[at]) − yaw(q_est[at])``
-    (orientations ``(..., N, 4)``). Numpy in gives numpy out.
+    (orientations ``(..., N, 4)``), or by ``yaw_offset`` (rad, e.g. the orientations'
+    :func:`~idol_lightning.metrics.orientation.heading_offset`) when given. Numpy in gives numpy out.
     """
     is_numpy = isinstance(p_est, np.ndarray)
     p_est = _tensor(p_est)
     p_gt = _tensor(p_gt).to(p_est.dtype)
     start = p_est[..., at : at + 1, :]
     rel = p_est - start
-    if yaw:
+    if yaw_offset is not None:
+        dyaw = _tensor(yaw_offset).to(rel.dtype)
+    elif yaw:
         if q_est is None or q_gt is None:
             raise ValueError("align_position(yaw=True) needs the estimated and ground-truth orientations")
         dyaw = (yaw_of(_tensor(q_gt)[..., at, :]) - yaw_of(_tensor(q_est)[..., at, :])).to(rel.dtype)
+    if yaw or yaw_offset is not None:
         c, s = torch.cos(dyaw)[..., None], torch.sin(dyaw)[..., None]
         x, y = rel[..., 0], rel[..., 1]
         rel = torch.cat([torch.stack([c * x - s * y, s * x + c * y], dim=-1), rel[..., 2:]], dim=-1)
