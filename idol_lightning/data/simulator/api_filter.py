@@ -1,8 +1,9 @@
 """The phone's own orientation estimate (``iphoneOrient*``): a classical 9-axis filter on its sensors.
 
-CoreMotion is not available, so the simulated phone runs VQF (Laidig & Seel 2023, offline
-variant, 9D: gyroscope + accelerometer + magnetometer) on the simulated noisy readings, after the
-coarse hard-iron correction a phone has from its own background calibration. Its errors therefore
+CoreMotion is not available, so the simulated phone runs VQF (Laidig & Seel 2023, the causal
+filter at the authors' defaults, 9D: gyroscope + accelerometer + magnetometer) on the simulated
+noisy readings, after the coarse hard-iron correction a phone has from its own background
+calibration. Causal, as a phone's estimate is: each sample sees only the past. Its errors therefore
 come from what misleads such filters on a real phone: magnetic distortion in the building,
 residual hard/soft iron, accelerations, gyro bias. VQF's 9D output maps the device frame to an
 East-North-Up frame of *magnetic* north; the API then reports it in its own reference frame,
@@ -24,6 +25,7 @@ def api_orientation(gyr: np.ndarray, acc: np.ndarray, mag: np.ndarray, hard_iron
     ``gyr`` rad/s, ``acc`` specific force m/s², ``mag`` raw µT; ``hard_iron_estimate`` (µT) is
     subtracted from ``mag`` first; ``frame_yaw`` (rad) rotates VQF's magnetic ENU frame about z.
     """
-    out = vqf.offlineVQF(np.ascontiguousarray(gyr, dtype=np.float64), np.ascontiguousarray(acc, dtype=np.float64),
-                         np.ascontiguousarray(mag - hard_iron_estimate, dtype=np.float64), dt)
+    out = vqf.VQF(dt).updateBatch(np.ascontiguousarray(gyr, dtype=np.float64),
+                                  np.ascontiguousarray(acc, dtype=np.float64),
+                                  np.ascontiguousarray(mag - hard_iron_estimate, dtype=np.float64))
     return normalize(quat_mul(from_yaw(np.array(frame_yaw)), out["quat9D"]))

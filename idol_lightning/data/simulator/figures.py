@@ -24,17 +24,21 @@ from idol_lightning.data.idol_layout import API_ORIENT, GT_ORIENT, GT_POS, PHONE
 from idol_lightning.data.simulator.buildings import Building, heading_error, make_building  # noqa: E402
 from idol_lightning.data.simulator.dataset import SIMULATION_FILE, stencil_phone_quaternion  # noqa: E402
 from idol_lightning.data.simulator.sensors import Magnetometer  # noqa: E402
-from idol_lightning.geometry.quaternion import boxminus, quat_conj, quat_mul, quat_rotate  # noqa: E402
+from idol_lightning.geometry.quaternion import boxminus, quat_mul, quat_rotate  # noqa: E402
+from idol_lightning.metrics import align_heading  # noqa: E402
 
 FIELD_MAP_HEIGHT = 1.1  # m, height of the field maps
 
 
 def api_orientation_error(frame: pd.DataFrame) -> np.ndarray:
-    """Angle error (rad) per sample of ``iphoneOrient*`` against the phone's ground truth, aligned at t0."""
+    """Angle error (rad) per sample of ``iphoneOrient*`` against the phone's ground truth.
+
+    The API's reference frame is aligned by one heading offset per recording, as Table 1 scores it
+    (``metrics.align_heading``).
+    """
     q_gt = quat_mul(frame[GT_ORIENT].to_numpy(copy=True), stencil_phone_quaternion())
     q_api = frame[API_ORIENT].to_numpy(copy=True)
-    q_align = quat_mul(q_gt[0], quat_conj(q_api[0]))
-    return np.linalg.norm(boxminus(q_gt, quat_mul(q_align[None], q_api)), axis=-1)
+    return np.linalg.norm(boxminus(q_gt, align_heading(q_api, q_gt)), axis=-1)
 
 
 def to_building_frame(building: Building, p_world: np.ndarray, origin_xy: np.ndarray) -> np.ndarray:
