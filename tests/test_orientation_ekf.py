@@ -270,3 +270,30 @@ def test_forward_takes_the_fast_path_only_without_gradients():
     assert q.requires_grad and P.requires_grad
     for got, want in zip((q, P), reference):
         assert torch.equal(got.detach(), want)
+
+
+@pytest.mark.parametrize("path", ["reference", "fast", "step"])
+def test_r_scale_is_the_same_as_scaling_every_measurement_covariance(path):
+    gyr, dt, meas, R, mask = _random_problem(3, 60, seed=7)
+    mask = None if path == "step" else mask
+    scaled, plain = OrientationEKF(q_scale=1e-3, r_scale=20.0), OrientationEKF(q_scale=1e-3)
+    q_ref, P_ref = run(plain, "reference", gyr, dt, meas, 20.0 * R, update_mask=mask)
+    if path == "step":  # streaming: step() takes the Python-float fast path
+        x, P = scaled.update(*scaled.initial_state(meas[:, 0]), meas[:, 0], R[:, 0])
+        for k in range(1, 60):
+            x, P = scaled.step(x, P, gyr[:, k], dt[:, k], meas[:, k], R[:, k])
+        q, P = x[:, None], P[:, None]
+        q_ref, P_ref = q_ref[:, -1:], P_ref[:, -1:]
+    else:
+        q, P = run(scaled, path, gyr, dt, meas, R, update_mask=mask)
+    assert G.angle_error(q, q_ref).max() < 1e-9
+    torch.testing.assert_close(P, P_ref, rtol=1e-8, atol=1e-12)
+    # A larger R trusts the measurements less: a larger state covariance than with R itself.
+    _, P_plain = run(plain, "reference", gyr, dt, meas, R, update_mask=mask)
+    assert torch.all(torch.diagonal(P_ref[:, -1], dim1=-2, dim2=-1).sum(-1)
+                     > torch.diagonal(P_plain[:, -1], dim1=-2, dim2=-1).sum(-1))
+
+
+def test_r_scale_must_be_positive():
+    with pytest.raises(ValueError, match="r_scale must be finite and > 0"):
+        OrientationEKF(r_scale=0.0)

@@ -216,6 +216,25 @@ def test_orientnet_ekf_differs_from_orientnet_and_follows_q_scale(checkpoint):
     assert np.trace(ekf_tight.cov[-1]) < np.trace(ekf.cov[-1])
 
 
+def test_ekf_tuning_picks_the_grid_point_with_the_lowest_error_on_the_given_trajectories(checkpoint):
+    trajectories = [synthetic_trajectory(seconds=3.0, seed=s) for s in (1, 2)]
+    method = om.OrientNetEkfMethod(checkpoint, tune={"q_scale": [1e-2, 1e-6], "r_scale": [1.0, 30.0]})
+    with pytest.raises(ValueError, match="was not tuned"):
+        method(trajectories[0])
+    info = method.tune_on(trajectories)
+    assert set(info["grid"]) == {"0.01,1", "0.01,30", "1e-06,1", "1e-06,30"}
+    assert info["rmse"] == min(info["grid"].values())
+    assert (method.q_scale, method.r_scale) == (info["q_scale"], info["r_scale"]) and not method.needs_tuning
+    # The chosen pair's RMSE is what the method then scores on those trajectories.
+    errors = np.concatenate([om.absolute_errors(t, method(t).q) for t in trajectories])
+    assert math.sqrt(np.mean(errors**2)) == pytest.approx(info["rmse"], rel=1e-6)
+    with pytest.raises(ValueError, match="unknown keys"):
+        om.OrientNetEkfMethod(checkpoint, tune={"Q": [1.0]})
+    with pytest.raises(ValueError, match="r_scale > 0"):
+        om.OrientNetEkfMethod(checkpoint, tune={"r_scale": [0.0]})
+    assert om.OrientNetEkfMethod(checkpoint).tune_on(trajectories) is None  # nothing to tune
+
+
 def test_brossard_loads_its_checkpoint_and_integrates_the_denoised_gyro_from_the_truth(traj, tmp_path):
     """A denoiser whose (constant) correction is minus the synthetic gyro bias beats plain integration."""
     torch.manual_seed(0)
@@ -244,7 +263,7 @@ def methods_config():
 def test_methods_config_composes_and_instantiates(checkpoint, caplog):
     cfg = methods_config()
     assert set(cfg) == {"api", "gyro", "madgwick", "mahony", "vqf", "muse", "brossard", "orientnet",
-                        "orientnet_ekf"}
+                        "orientnet_ekf", "orientnet_ekf_tuned"}
     for node in cfg.values():
         hydra.utils.get_class(node._target_)
     with caplog.at_level("INFO", logger=om.__name__):
@@ -265,7 +284,8 @@ def test_methods_config_composes_and_instantiates(checkpoint, caplog):
     cfg.vqf.calibration = "auto"
     assert isinstance(learned["orientnet_ekf"], om.OrientNetEkfMethod) and "brossard" not in learned
     both = om.instantiate_methods(cfg, {"orientnet": checkpoint, "brossard": "b.ckpt"})
-    assert [m.name for m in both][-3:] == ["brossard", "orientnet", "orientnet_ekf"]
+    assert [m.name for m in both][-4:] == ["brossard", "orientnet", "orientnet_ekf", "orientnet_ekf_tuned"]
+    assert learned["orientnet_ekf_tuned"].needs_tuning and not learned["orientnet_ekf"].needs_tuning
     with pytest.raises(ValueError, match="unknown checkpoint kinds"):
         om.instantiate_methods(cfg, {"ronin": "x"})
 

@@ -31,8 +31,9 @@ from test_orientation_methods import one_torch_thread, save_checkpoint  # noqa: 
 
 REPO = Path(__file__).resolve().parents[1]
 BROAD = REPO.parent / "shared" / "data" / "broad"
-ALL_METHODS = ["api", "gyro", "madgwick", "mahony", "vqf", "muse", "brossard", "orientnet", "orientnet_ekf"]
-LEARNED = ["brossard", "orientnet", "orientnet_ekf"]
+ALL_METHODS = ["api", "gyro", "madgwick", "mahony", "vqf", "muse", "brossard", "orientnet", "orientnet_ekf",
+               "orientnet_ekf_tuned"]
+LEARNED = ["brossard", "orientnet", "orientnet_ekf", "orientnet_ekf_tuned"]
 BUILDINGS = ["building1", "building3"]
 
 
@@ -94,6 +95,10 @@ def test_table1_has_a_row_per_method_and_a_finite_column_per_building(table):
     assert rows["api"]["within_1sigma"] == ""
     md = (table / "table1.md").read_text()
     assert "| building1 | building3 |" in md and "checkpoints orientnet" in md
+    assert "orientnet_ekf_tuned tuned on held-out training trajectories" in md
+    for building in BUILDINGS:
+        tuning = json.loads((table / building / "tuning.json").read_text())["orientnet_ekf_tuned"]
+        assert tuning["rmse"] == min(tuning["grid"].values()) and tuning["trajectories"]
     for building in BUILDINGS:
         assert (table / building / "table1.md").is_file()
         assert (table / building / "orientation_error_cdf.png").is_file()
@@ -112,7 +117,7 @@ def test_cross_building_table(table):
     for method in ("madgwick", "vqf", "muse"):
         ref = rows[f"{method} (untrained, reference)"]
         assert [float(ref[b]) for b in BUILDINGS] == pytest.approx([float(table1_rows[method][b]) for b in BUILDINGS])
-    assert list(rows)[:6] == [f"{m}, trained in {b}" for m in LEARNED for b in BUILDINGS]
+    assert list(rows)[:8] == [f"{m}, trained in {b}" for m in LEARNED for b in BUILDINGS]
 
 
 # ------------------------------------------------------------------- prepared run folders

@@ -61,3 +61,13 @@ orientnet_ekf:
   _target_: idol_lightning.evaluation.orientation_methods.OrientNetEkfMethod
   checkpoint: null
   q_scale: 0.005         # EKF process noise Q = q_scale·I₃ (rad² per step, paper)
+# Beyond the paper: the same EKF with Q and a scale on OrientNet's covariance chosen by grid search
+# on the fit split's validation trajectories (never the test set); the paper chose its Q "based on
+# experimentation with our training data". r_scale > 1 allows for OrientNet's errors being
+# correlated over seconds where the EKF treats its 100 measurements a second as independent.
+orientnet_ekf_tuned:
+  _target_: idol_lightning.evaluation.orientation_methods.OrientNetEkfMethod
+  checkpoint: null
+  tune:
+    q_scale: [5.0e-3, 1.0e-3, 1.0e-4, 1.0e-5, 1.0e-6]
+    r_scale: [1.0, 3.0, 10.0, 30.0, 100.0]

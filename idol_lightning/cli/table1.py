@@ -138,8 +138,12 @@ def find_runs(folders: Sequence[Path], kind: str) -> tuple[list[TrainedRun], lis
     return runs, notes
 
 
-def run_test_trajectories(run: TrainedRun) -> list[Trajectory]:
-    """The test trajectories of ``run``: its data module rebuilt from ``config.yaml``, ``setup("test")``."""
+def run_trajectories(run: TrainedRun) -> tuple[list[Trajectory], list[Trajectory]]:
+    """The test and validation trajectories of ``run``: its data module rebuilt from ``config.yaml``.
+
+    Validation trajectories are the held-out part of its fit split (what tunes the EKF, never the
+    test set); a run without a validation part gives its fit trajectories instead.
+    """
     try:
         datamodule = hydra.utils.instantiate(run.cfg.data)
         datamodule.setup("test")
@@ -147,7 +151,7 @@ def run_test_trajectories(run: TrainedRun) -> list[Trajectory]:
         raise ValueError(f"{run.folder / 'config.yaml'}: cannot rebuild its test data ({err})") from err
     if not datamodule.test_trajectories:
         raise ValueError(f"{run.folder / 'config.yaml'}: its data config selects no test trajectory")
-    return list(datamodule.test_trajectories)
+    return list(datamodule.test_trajectories), list(datamodule.val_trajectories or datamodule.fit_trajectories)
 
 
 def _check_same_test_set(a: TrainedRun, b: TrainedRun) -> None:
@@ -166,6 +170,7 @@ class Experiment:
     checkpoints: dict[str, str]
     trajectories: list[Trajectory]
     runs: list[TrainedRun]
+    validation: list[Trajectory]  # held-out fit trajectories of the OrientNet run (EKF tuning), else its fit ones
 
     @property
     def dataset(self) -> str:
@@ -183,9 +188,11 @@ def collect_experiments(runs: Sequence[TrainedRun]) -> list[Experiment]:
         group = sorted(by_label[label], key=lambda r: r.kind != ORIENTNET)
         for other in group[1:]:
             _check_same_test_set(group[0], other)
-        trajectories = run_test_trajectories(group[0])
-        log.info("%s: %d test trajectories from %s", label, len(trajectories), group[0].folder)
-        experiments.append(Experiment(label, {r.kind: str(r.checkpoint) for r in group}, trajectories, group))
+        trajectories, validation = run_trajectories(group[0])
+        log.info("%s: %d test and %d validation trajectories from %s", label, len(trajectories), len(validation),
+                 group[0].folder)
+        experiments.append(Experiment(label, {r.kind: str(r.checkpoint) for r in group}, trajectories, group,
+                                      validation))
     return experiments
 
 
@@ -230,14 +237,14 @@ def cross_building(experiments: Sequence[Experiment], methods_cfg: Mapping[str, 
     Each off-diagonal pair is a benchmark run in ``out_dir/cross_building/<train>_on_<test>/``.
     Returns ``{"rows": {row name: {test label: RMSE}}, "columns": [...], "tables": {...}}``.
     """
-    from idol_lightning.evaluation.orientation_benchmark import run_orientation_benchmark
+    from idol_lightning.evaluation.orientation_benchmark import run_orientation_benchmark, tune_methods
     from idol_lightning.evaluation.orientation_methods import instantiate_methods
 
     learned = {k: v for k, v in methods_cfg.items() if _is_learned(v)}
     columns = [e.label for e in experiments]
     cells: dict[tuple[str, str], dict[str, float]] = {}  # (method, training label) → {test label: RMSE}
     for train in experiments:
-        methods = instantiate_methods(learned, train.checkpoints)
+        methods, _ = tune_methods(instantiate_methods(learned, train.checkpoints), train.validation, train.label)
         for test in experiments:
             if test.dataset != train.dataset:
                 continue
@@ -308,7 +315,8 @@ def build_table1(orientnet_runs: Sequence[Path], brossard_runs: Sequence[Path], 
     experiments = collect_experiments(runs)
     notes = _notes(experiments, skipped)
     out_dir = Path(out_dir)
-    result = table1([(e.label, e.checkpoints, e.trajectories) for e in experiments], methods_cfg, out_dir, notes)
+    result = table1([(e.label, e.checkpoints, e.trajectories) for e in experiments], methods_cfg, out_dir, notes,
+                    validation={e.label: e.validation for e in experiments})
     result["experiments"] = experiments
     if cross:
         result["cross_building"] = cross_building(experiments, methods_cfg, result["rows"], out_dir, notes)

@@ -15,6 +15,7 @@ own threads, so a pool would mostly contend for the same cores).
 from __future__ import annotations
 
 import csv
+import json
 import logging
 import math
 import time
@@ -225,16 +226,47 @@ def _figures(out_dir: Path, scores: Mapping[str, MethodScores], traj: Trajectory
     return figures
 
 
+def tune_methods(methods: Sequence[OrientationMethod], validation: Optional[Sequence[Trajectory]], label: str,
+                 out_dir: Optional[Path] = None) -> tuple[list[OrientationMethod], list[str]]:
+    """Tune every method that needs it on ``validation`` (held-out training trajectories of ``label``).
+
+    Returns the methods ready to run and notes on what was chosen; a method that needs tuning is
+    left out (with a note) when there is no validation trajectory. With ``out_dir``, the choices go
+    to ``out_dir/tuning.json``.
+    """
+    ready, notes, chosen = [], [], {}
+    for method in methods:
+        if not method.needs_tuning:
+            ready.append(method)
+            continue
+        if not validation:
+            notes.append(f"{label}: {method.name} left out: it is tuned on validation trajectories and there are none.")
+            continue
+        info = method.tune_on(validation)
+        chosen[method.name] = info
+        settings = ", ".join(f"{k} {v:g}" for k, v in info.items() if isinstance(v, float) and k != "rmse")
+        names = ", ".join(info["trajectories"])
+        notes.append(f"{label}: {method.name} tuned on held-out training trajectories ({names}): {settings}; "
+                     f"their RMSE {info['rmse']:.4f} rad.")
+        ready.append(method)
+    if chosen and out_dir is not None:
+        Path(out_dir).mkdir(parents=True, exist_ok=True)
+        (Path(out_dir) / "tuning.json").write_text(json.dumps(chosen, indent=2) + "\n")
+    return ready, notes
+
+
 def table1(experiments: Sequence[tuple[str, Checkpoints, Sequence[Trajectory]]], methods_cfg: Mapping[str, Any],
-           out_dir: Path, notes: Sequence[str] = ()) -> dict[str, Any]:
+           out_dir: Path, notes: Sequence[str] = (),
+           validation: Optional[Mapping[str, Sequence[Trajectory]]] = None) -> dict[str, Any]:
     """The method × building table: one benchmark per ``(building label, checkpoint(s), test trajectories)``.
 
     Methods come from ``methods_cfg`` (``conf/methods/orientation.yaml``) by
     :func:`~idol_lightning.evaluation.orientation_methods.instantiate_methods` with that building's
     checkpoint(s). Each building's run goes to ``out_dir/<label>/``; the combined ``table1.md`` /
     ``table1.csv`` (a column per building, then pooled over all buildings) and the pooled error CDF
-    to ``out_dir``. Returns ``{"rows", "buildings": {label: run_orientation_benchmark result},
-    "tables", "figures"}``.
+    to ``out_dir``. ``validation`` (label → held-out training trajectories) tunes the methods that
+    need it (:func:`tune_methods`). Returns ``{"rows", "buildings": {label: run_orientation_benchmark
+    result}, "tables", "figures", "tuning_notes"}``.
     """
     if not experiments:
         raise ValueError("table1: no experiments")
@@ -242,11 +274,13 @@ def table1(experiments: Sequence[tuple[str, Checkpoints, Sequence[Trajectory]]],
     if len(set(labels)) != len(labels):
         raise ValueError(f"table1: building labels must be unique, got {labels}")
     out_dir = Path(out_dir)
-    runs, pooled = {}, {}
+    runs, pooled, tuning_notes = {}, {}, []
     for label, checkpoints, trajectories in experiments:
-        methods = instantiate_methods(methods_cfg, checkpoints)
+        methods, tuned = tune_methods(instantiate_methods(methods_cfg, checkpoints),
+                                      (validation or {}).get(label), label, out_dir / label)
+        tuning_notes += tuned
         runs[label] = run_orientation_benchmark(trajectories, methods, out_dir / label,
-                                                group_by=lambda meta, label=label: label, notes=notes)
+                                                group_by=lambda meta, label=label: label, notes=[*tuned, *notes])
         for name, s in runs[label]["scores"].items():
             pooled.setdefault(name, []).append((label, s))
     rows = {}
@@ -262,10 +296,10 @@ def table1(experiments: Sequence[tuple[str, Checkpoints, Sequence[Trajectory]]],
         rows[name] = row
     skipped = [f"{name} in {label}" for label, r in runs.items() for name in methods_cfg if name not in r["rows"]]
     all_notes = [f"One experiment per building (trained and tested in it): {', '.join(labels)}.",
-                 *([f"Skipped: {', '.join(skipped)}."] if skipped else []), *notes]
+                 *([f"Skipped: {', '.join(skipped)}."] if skipped else []), *tuning_notes, *notes]
     tables = write_table(rows, labels, out_dir, all_notes)
     pooled_errors = {name: np.concatenate([s.errors for _, s in parts]) for name, parts in pooled.items()
                      if len(parts) == len(labels)}
     figures = {"cdf": cdf_figure(pooled_errors, out_dir / "orientation_error_cdf.png",
                                  title="Orientation error CDF, all buildings")} if pooled_errors else {}
-    return {"rows": rows, "buildings": runs, "tables": tables, "figures": figures}
+    return {"rows": rows, "buildings": runs, "tables": tables, "figures": figures, "tuning_notes": tuning_notes}

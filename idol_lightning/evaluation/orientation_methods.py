@@ -35,10 +35,11 @@ from __future__ import annotations
 import functools
 import inspect
 import logging
+import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, ClassVar, Mapping, Optional, Union
+from typing import Any, Callable, ClassVar, Mapping, Optional, Sequence, Union
 
 import hydra
 import numpy as np
@@ -49,7 +50,7 @@ from idol_lightning.baselines.orientation.brossard import brossard
 from idol_lightning.calibration.magnetometer import MagCalibration, calibration_samples, fit_ellipsoid
 from idol_lightning.data.trajectory import Trajectory
 from idol_lightning.evaluation.scorer import ALIGN_MODES
-from idol_lightning.metrics import align_orientation
+from idol_lightning.metrics import align_orientation, orientation_errors
 from idol_lightning.modules.gyro_denoising_module import GyroDenoisingModule
 
 log = logging.getLogger(__name__)
@@ -86,8 +87,14 @@ class OrientationMethod(ABC):
                 raise ValueError(f"{type(self).__name__}: align must be one of {ALIGN_MODES}, got {align!r}")
             self.align = align
 
+    needs_tuning: bool = False  # True until tune_on has run, for methods with a tuning grid
+
     def unavailable(self, traj: Trajectory) -> Optional[str]:
         """Why the method cannot run on ``traj`` (a missing input), or None."""
+        return None
+
+    def tune_on(self, trajectories: Sequence[Trajectory]) -> Optional[dict[str, Any]]:
+        """Choose the method's free settings on held-out training trajectories; None if it has none."""
         return None
 
     @abstractmethod
@@ -126,6 +133,16 @@ def _first_finite(q: np.ndarray) -> int:
 def _from_true_start(traj: Trajectory, q_rel: np.ndarray) -> np.ndarray:
     """Relative orientations ``q_rel`` re-expressed so they equal the ground truth at its first finite step."""
     return align_orientation(q_rel, traj.q_gt, at=_first_finite(traj.q_gt))
+
+
+def absolute_errors(traj: Trajectory, q: np.ndarray) -> np.ndarray:
+    """Per-step angle error (rad) of an absolute estimate; NaN where the ground truth is missing or masked."""
+    valid = np.isfinite(traj.q_gt).all(axis=1)
+    if traj.mask is not None:
+        valid &= np.asarray(traj.mask, dtype=bool)
+    errors = np.full(len(traj), np.nan)
+    errors[valid] = orientation_errors(traj.q_gt[valid], q[valid]).numpy()
+    return errors
 
 
 def _need_ground_truth(traj: Trajectory) -> Optional[str]:
@@ -288,18 +305,78 @@ class OrientNetMethod(OrientationMethod):
 
 
 class OrientNetEkfMethod(OrientNetMethod):
-    """OrientNet fused with the gyro by the quaternion EKF (``Q = q_scale·I₃`` rad² per step)."""
+    """OrientNet fused with the gyro by the quaternion EKF (``Q = q_scale·I₃`` rad² per step, every
+    ``R_k`` times ``r_scale``).
+
+    ``tune``: an optional grid ``{"q_scale": [...], "r_scale": [...]}``; then :meth:`tune_on` must
+    pick the pair with the lowest orientation RMSE on held-out *training* trajectories (the fit
+    split's validation part) before the method runs: the paper set its ``Q`` "based on
+    experimentation with our training data", and this makes that experiment a reproducible step.
+    """
 
     name = "orientnet_ekf"
 
-    def __init__(self, checkpoint: str, q_scale: float = 0.005, name: Optional[str] = None) -> None:
+    def __init__(self, checkpoint: str, q_scale: float = 0.005, r_scale: float = 1.0,
+                 tune: Optional[Mapping[str, Sequence[float]]] = None, name: Optional[str] = None) -> None:
         if not q_scale >= 0:
             raise ValueError(f"OrientNetEkfMethod: q_scale must be >= 0, got {q_scale}")
-        self.q_scale = float(q_scale)
+        if not r_scale > 0:
+            raise ValueError(f"OrientNetEkfMethod: r_scale must be > 0, got {r_scale}")
+        self.q_scale, self.r_scale = float(q_scale), float(r_scale)
+        self.grid: Optional[dict[str, list[float]]] = None
+        if tune is not None:
+            unknown = sorted(set(tune) - {"q_scale", "r_scale"})
+            if unknown:
+                raise ValueError(f"OrientNetEkfMethod: tune has unknown keys {unknown} (use q_scale, r_scale)")
+            self.grid = {"q_scale": [float(v) for v in tune.get("q_scale", [q_scale])],
+                         "r_scale": [float(v) for v in tune.get("r_scale", [r_scale])]}
+            if not all(self.grid.values()) or min(self.grid["q_scale"]) < 0 or min(self.grid["r_scale"]) <= 0:
+                raise ValueError(f"OrientNetEkfMethod: tune needs non-empty lists, q_scale >= 0 and r_scale > 0, "
+                                 f"got {dict(tune)}")
+        self.tuning: Optional[dict[str, Any]] = None  # what tune_on chose, and on what
         super().__init__(checkpoint, name)
 
+    @property
+    def needs_tuning(self) -> bool:
+        return self.grid is not None and self.tuning is None
+
+    def tune_on(self, trajectories: Sequence[Trajectory]) -> Optional[dict[str, Any]]:
+        """Choose ``(q_scale, r_scale)`` from the grid on ``trajectories`` (never the test set).
+
+        Returns ``{"q_scale", "r_scale", "rmse", "trajectories": [names], "grid": {"q,r": rmse}}``;
+        None when the method has no grid. Raises ``ValueError`` without trajectories with ground truth.
+        """
+        if self.grid is None:
+            return None
+        usable = [t for t in trajectories if t.q_gt is not None and np.isfinite(t.q_gt).all(axis=1).any()]
+        if not usable:
+            raise ValueError(f"method '{self.name}': no trajectory with ground truth to tune the EKF on")
+        nets = [self.predictor.orientnet(t) for t in usable]
+        grid: dict[str, float] = {}
+        best = None
+        for q_scale in self.grid["q_scale"]:
+            for r_scale in self.grid["r_scale"]:
+                sum_sq, count = 0.0, 0
+                for traj, (q_net, cov_net) in zip(usable, nets):
+                    q, _ = self.predictor.fuse(traj, q_net, cov_net, q_scale, r_scale)
+                    errors = absolute_errors(traj, q)
+                    sum_sq, count = sum_sq + float(np.nansum(errors**2)), count + int(np.isfinite(errors).sum())
+                rmse = math.sqrt(sum_sq / count)
+                grid[f"{q_scale:g},{r_scale:g}"] = rmse
+                if best is None or rmse < best[0]:
+                    best = (rmse, q_scale, r_scale)
+        self.q_scale, self.r_scale = best[1], best[2]
+        self.tuning = {"q_scale": best[1], "r_scale": best[2], "rmse": best[0],
+                       "trajectories": [t.meta.name for t in usable], "grid": grid}
+        log.info("method %s: EKF tuned on %d trajectories: q_scale %g, r_scale %g (RMSE %.4f rad)", self.name,
+                 len(usable), best[1], best[2], best[0])
+        return self.tuning
+
     def estimate(self, traj: Trajectory) -> MethodOutput:
-        q, P = self.predictor.orientnet_ekf(traj, q_scale=self.q_scale)
+        if self.needs_tuning:
+            raise ValueError(f"method '{self.name}' has a tuning grid but was not tuned (call tune_on with the "
+                             f"fit split's validation trajectories first)")
+        q, P = self.predictor.orientnet_ekf(traj, q_scale=self.q_scale, r_scale=self.r_scale)
         return MethodOutput(q=q, cov=P)
 
 

@@ -19,6 +19,10 @@ Step ``k`` (``k ≥ 1``): the gyro sample ``ω_k`` and ``dt_k = t_k − t_{k−1
 ``x`` is renormalised after each prediction. At ``k = 0`` there is no propagation (``gyr[:, 0]`` and
 ``dt[:, 0]`` are not used): the prior ``(q0, P0)`` is updated with measurement 0.
 
+Measurement covariance scale: ``r_scale`` multiplies every ``R_k`` (default 1, the paper's). The
+network's errors are correlated over seconds, while the filter treats each of its 100 measurements
+per second as independent evidence; ``r_scale > 1`` accounts for that (a tuned, not a paper, value).
+
 Covariance transport: with ``transport_covariance=True`` the prediction is the exact first-order
 propagation of the local error, ``P ← Rᵀ P R + Q`` with ``R`` the rotation matrix of the gyro
 increment (``δ`` is expressed in the moving device frame, so it rotates by ``Rᵀ``). The default
@@ -61,21 +65,26 @@ class OrientationEKF(nn.Module):
         q_scale: process noise ``Q = q_scale·I₃`` added per step, rad² (paper: 0.005).
         init_sigma: standard deviation (rad) of the default prior ``P0 = init_sigma²·I₃``.
         transport_covariance: rotate ``P`` by the gyro increment in the prediction (see module doc).
+        r_scale: factor on every measurement covariance ``R_k`` (paper: 1; see module doc).
     """
 
-    def __init__(self, q_scale: float = 0.005, init_sigma: float = 1.0, transport_covariance: bool = False):
+    def __init__(self, q_scale: float = 0.005, init_sigma: float = 1.0, transport_covariance: bool = False,
+                 r_scale: float = 1.0):
         super().__init__()
-        if q_scale < 0:
+        if not q_scale >= 0:
             raise ValueError(f"OrientationEKF: q_scale must be >= 0, got {q_scale}")
-        if init_sigma <= 0:
+        if not init_sigma > 0:
             raise ValueError(f"OrientationEKF: init_sigma must be > 0, got {init_sigma}")
+        if not (r_scale > 0 and math.isfinite(r_scale)):
+            raise ValueError(f"OrientationEKF: r_scale must be finite and > 0, got {r_scale}")
         self.q_scale = float(q_scale)
         self.init_sigma = float(init_sigma)
         self.transport_covariance = bool(transport_covariance)
+        self.r_scale = float(r_scale)
 
     def extra_repr(self) -> str:
         return (f"q_scale={self.q_scale}, init_sigma={self.init_sigma}, "
-                f"transport_covariance={self.transport_covariance}")
+                f"transport_covariance={self.transport_covariance}, r_scale={self.r_scale}")
 
     # ----------------------------------------------------------------------------------------------
     # Single steps (batched over leading dimension B)
@@ -105,6 +114,8 @@ class OrientationEKF(nn.Module):
         ``mask (B,)`` bool: where False the state passes unchanged (the masked measurement is never
         used, so NaNs there do not reach values or gradients).
         """
+        if self.r_scale != 1.0:
+            meas_R = self.r_scale * meas_R
         if mask is not None:
             keep = mask[..., None]
             meas_q = torch.where(keep, meas_q, x.detach())
@@ -219,7 +230,7 @@ class OrientationEKF(nn.Module):
                 rotvec[:, 0] = 0.0  # gyr[:, 0] and dt[:, 0] are not used
             dq = _quat_exp(0.5 * rotvec)  # (B, n, 4)
             rot = _rotmat(dq) if self.transport_covariance else None
-            z, R = _float64(meas_q[:, block]), _float64(meas_R[:, block])
+            z, R = _float64(meas_q[:, block]), self.r_scale * _float64(meas_R[:, block])
             if use is not None:  # skipped measurements: any finite values (they get zero gain)
                 z = np.where(use[..., None], z, np.array([1.0, 0.0, 0.0, 0.0]))
                 R = np.where(use[..., None, None], R, np.eye(3))
@@ -244,7 +255,7 @@ class OrientationEKF(nn.Module):
         """:meth:`step` on Python floats, one row at a time."""
         dts = dt.expand(gyr.shape[:-1]).tolist()
         zs = None if meas_q is None else meas_q.tolist()
-        Rs = None if meas_R is None else meas_R.tolist()
+        Rs = None if meas_R is None else (self.r_scale * meas_R.to(torch.float64)).tolist()
         rows_x, rows_P = [], []
         for b, (xb, Pb, (gx, gy, gz)) in enumerate(zip(x.tolist(), P.tolist(), gyr.tolist())):
             half = 0.5 * dts[b]
