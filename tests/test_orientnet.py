@@ -86,3 +86,42 @@ def test_orientnet_learns_a_fixed_orientation():
         loss.backward()
         opt.step()
     assert loss.item() < first - 3.0
+
+
+def _window_batch(B: int = 3, T: int = 40, seed: int = 0) -> dict:
+    """Windows of a device turning at a constant rate about a random axis, with exact gyro."""
+    from idol_lightning.geometry import from_rotvec, integrate_gyro
+
+    gen = torch.Generator().manual_seed(seed)
+    omega = 0.5 * torch.randn(B, 1, 3, generator=gen).expand(B, T, 3).contiguous()
+    q0 = from_rotvec(torch.randn(B, 3, generator=gen))
+    dt = torch.full((B, T), 0.01)
+    q = integrate_gyro(q0, omega[:, 1:], dt[:, 1:])
+    x = torch.cat([torch.randn(B, T, 3, generator=gen), omega, torch.randn(B, T, 3, generator=gen)], -1)
+    return {"x": x, "q": q, "mask": torch.ones(B, T, dtype=torch.bool), "dt": dt}
+
+
+def test_ekf_inside_training_adds_the_fused_estimates_nll_and_its_gradient():
+    from idol_lightning.modules.orientation_module import OrientationModule
+
+    torch.manual_seed(0)
+    batch = _window_batch()
+    plain = OrientationModule(net=OrientNet(hidden_size=8, head_width=8), burn_in=5)
+    fused = OrientationModule(net=OrientNet(hidden_size=8, head_width=8), burn_in=5, ekf_q_scale=1e-3,
+                              ekf_loss_weight=2.0)
+    fused.net.load_state_dict(plain.net.state_dict())
+    fused.log = plain.log = lambda *a, **k: None  # no trainer attached
+    loss_plain, loss_fused = plain.training_step(batch, 0), fused.training_step(batch, 0)
+    # The added term is exactly the manifold NLL of the EKF's state on the scored steps.
+    net_loss, q, chol, mask = fused._loss(batch, 5)
+    q_ekf, P_ekf = fused._fuse(batch, q, chol)
+    ekf_nll = manifold_nll(batch["q"], q_ekf, torch.linalg.cholesky(P_ekf + 1e-9 * torch.eye(3)), mask)
+    assert torch.allclose(loss_plain, net_loss)
+    assert torch.allclose(loss_fused, net_loss + 2.0 * ekf_nll, rtol=1e-5)
+    # The fused term's gradient reaches the network through the EKF, covariance head included.
+    ekf_nll.backward()
+    grads = [p.grad for p in fused.net.parameters() if p.grad is not None]
+    assert grads and all(torch.isfinite(g).all() for g in grads)
+    assert sum(g.abs().sum() for g in grads) > 0
+    with pytest.raises(ValueError, match="ekf_loss_weight"):
+        OrientationModule(net=OrientNet(hidden_size=8, head_width=8), ekf_q_scale=1e-3, ekf_loss_weight=-1.0)

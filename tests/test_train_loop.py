@@ -53,6 +53,17 @@ def test_train_then_eval_from_checkpoint(tiny_root, tmp_path):
     assert (ev / "metrics.md").is_file()
 
 
+def test_ekf_inside_training_through_train_py(tiny_root, tmp_path):
+    out = tmp_path / "run"
+    _run("train.py", [f"data.root={tiny_root}", "data.batch_size=16", "data.window=100", "trainer.max_epochs=1",
+                      "model.hidden_size=8", "model.head_width=8", "task.ekf_q_scale=0.005", "logger=csv",
+                      "~callbacks.progress_bar", f"hydra.run.dir={out}"], tmp_path)
+    metrics = pd.read_csv(next((out / "csv").rglob("metrics.csv")))
+    for key in ("train/ekf_loss", "val/ekf_rmse", "val/orient_rmse"):
+        assert metrics[key].notna().any(), key
+    assert (metrics["val/ekf_rmse"].dropna() >= 0).all()
+
+
 def test_ddp_two_cpu_processes(tiny_root, tmp_path):
     """Lightning DDP (gloo) with 2 CPU processes: each rank writes its test trajectories, rank 0 scores."""
     out = tmp_path / "ddp"

@@ -8,3 +8,8 @@ optimizer:
   weight_decay: 0.0
 scheduler: null
 burn_in: 50          # steps at each window start not scored (LSTM warm-up from a zero state)
+# The EKF inside training (null: off, the paper's separate training): Q per step (rad²), the scale
+# on OrientNet's covariance, and the weight of the fused estimate's NLL added to the loss.
+ekf_q_scale: null
+ekf_r_scale: 1.0
+ekf_loss_weight: 1.0

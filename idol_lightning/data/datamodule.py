@@ -177,7 +177,7 @@ class OrientationDataModule(L.LightningDataModule):
 
     # ------------------------------------------------------------------------- datasets
     def _arrays(self, trajectories: list[Trajectory]) -> dict[str, list[np.ndarray]]:
-        xs, qs, masks = [], [], []
+        xs, qs, masks, dts = [], [], [], []
         for traj in trajectories:
             valid = valid_orientation_mask(traj)
             x = orientation_inputs(traj, self.calibrate(traj))
@@ -186,7 +186,8 @@ class OrientationDataModule(L.LightningDataModule):
             xs.append(np.nan_to_num(x))
             qs.append(q)
             masks.append(valid)
-        return {"x": xs, "q": qs, "mask": masks}
+            dts.append(np.diff(traj.t, prepend=traj.t[0]).astype(np.float32))  # s, dt[k] = t_k − t_{k−1}
+        return {"x": xs, "q": qs, "mask": masks, "dt": dts}
 
     def _whole(self, trajectories: list[Trajectory]) -> TrajectoryDataset:
         return TrajectoryDataset([t.meta.name for t in trajectories], [t.t for t in trajectories],
