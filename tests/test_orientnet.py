@@ -125,3 +125,21 @@ def test_ekf_inside_training_adds_the_fused_estimates_nll_and_its_gradient():
     assert sum(g.abs().sum() for g in grads) > 0
     with pytest.raises(ValueError, match="ekf_loss_weight"):
         OrientationModule(net=OrientNet(hidden_size=8, head_width=8), ekf_q_scale=1e-3, ekf_loss_weight=-1.0)
+
+
+def test_init_from_starts_the_network_from_a_checkpoints_weights(tmp_path):
+    from idol_lightning.modules.orientation_module import OrientationModule
+
+    torch.manual_seed(1)
+    trained = OrientationModule(net=OrientNet(hidden_size=8, head_width=8))
+    path = tmp_path / "trained.ckpt"
+    torch.save({"state_dict": trained.state_dict()}, path)
+    torch.manual_seed(2)
+    started = OrientationModule(net=OrientNet(hidden_size=8, head_width=8), init_from=str(path))
+    for key, value in trained.net.state_dict().items():
+        assert torch.equal(started.net.state_dict()[key], value), key
+    torch.save({"state_dict": {"other.weight": torch.zeros(1)}}, tmp_path / "other.ckpt")
+    with pytest.raises(ValueError, match="no OrientNet weights"):
+        OrientationModule(net=OrientNet(hidden_size=8, head_width=8), init_from=str(tmp_path / "other.ckpt"))
+    with pytest.raises(ValueError, match="missing.ckpt: cannot read OrientNet weights"):
+        OrientationModule(net=OrientNet(hidden_size=8, head_width=8), init_from=str(tmp_path / "missing.ckpt"))

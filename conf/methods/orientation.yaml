@@ -65,9 +65,11 @@ orientnet_ekf:
 # on the fit split's validation trajectories (never the test set); the paper chose its Q "based on
 # experimentation with our training data". r_scale > 1 allows for OrientNet's errors being
 # correlated over seconds where the EKF treats its 100 measurements a second as independent.
+# calibrate_sigma: one factor on the state covariance fitted on the same trajectories (E|δ|² = tr P).
 orientnet_ekf_tuned:
   _target_: idol_lightning.evaluation.orientation_methods.OrientNetEkfMethod
   checkpoint: null
   tune:
-    q_scale: [5.0e-3, 1.0e-3, 1.0e-4, 1.0e-5, 1.0e-6]
+    q_scale: [5.0e-3, 1.0e-3, 1.0e-4, 1.0e-5, 1.0e-6, 1.0e-7, 1.0e-8]
     r_scale: [1.0, 3.0, 10.0, 30.0, 100.0]
+  calibrate_sigma: true

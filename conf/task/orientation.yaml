@@ -13,3 +13,4 @@ burn_in: 50          # steps at each window start not scored (LSTM warm-up from 
 ekf_q_scale: null
 ekf_r_scale: 1.0
 ekf_loss_weight: 1.0
+init_from: null      # an OrientNet checkpoint whose network weights start this run (fine-tuning)

@@ -312,12 +312,16 @@ class OrientNetEkfMethod(OrientNetMethod):
     pick the pair with the lowest orientation RMSE on held-out *training* trajectories (the fit
     split's validation part) before the method runs: the paper set its ``Q`` "based on
     experimentation with our training data", and this makes that experiment a reproducible step.
+    ``calibrate_sigma`` (with ``tune``): :meth:`tune_on` also fits one factor ``c²`` on the state
+    covariance, ``Σ e² / Σ tr P`` over the same trajectories (so that ``E|δ|² = tr(c² P)`` there, as
+    for a Gaussian error), and the method outputs ``c² P``; orientations are unchanged.
     """
 
     name = "orientnet_ekf"
 
     def __init__(self, checkpoint: str, q_scale: float = 0.005, r_scale: float = 1.0,
-                 tune: Optional[Mapping[str, Sequence[float]]] = None, name: Optional[str] = None) -> None:
+                 tune: Optional[Mapping[str, Sequence[float]]] = None, calibrate_sigma: bool = False,
+                 name: Optional[str] = None) -> None:
         if not q_scale >= 0:
             raise ValueError(f"OrientNetEkfMethod: q_scale must be >= 0, got {q_scale}")
         if not r_scale > 0:
@@ -333,6 +337,10 @@ class OrientNetEkfMethod(OrientNetMethod):
             if not all(self.grid.values()) or min(self.grid["q_scale"]) < 0 or min(self.grid["r_scale"]) <= 0:
                 raise ValueError(f"OrientNetEkfMethod: tune needs non-empty lists, q_scale >= 0 and r_scale > 0, "
                                  f"got {dict(tune)}")
+        if calibrate_sigma and tune is None:
+            raise ValueError("OrientNetEkfMethod: calibrate_sigma needs tune (it is fitted by tune_on)")
+        self.calibrate_sigma = bool(calibrate_sigma)
+        self.cov_scale = 1.0  # c² on the state covariance (calibrate_sigma)
         self.tuning: Optional[dict[str, Any]] = None  # what tune_on chose, and on what
         super().__init__(checkpoint, name)
 
@@ -343,8 +351,9 @@ class OrientNetEkfMethod(OrientNetMethod):
     def tune_on(self, trajectories: Sequence[Trajectory]) -> Optional[dict[str, Any]]:
         """Choose ``(q_scale, r_scale)`` from the grid on ``trajectories`` (never the test set).
 
-        Returns ``{"q_scale", "r_scale", "rmse", "trajectories": [names], "grid": {"q,r": rmse}}``;
-        None when the method has no grid. Raises ``ValueError`` without trajectories with ground truth.
+        Returns ``{"q_scale", "r_scale", "cov_scale", "rmse", "trajectories": [names], "grid": {"q,r":
+        rmse}}``; None when the method has no grid. Raises ``ValueError`` without trajectories with
+        ground truth.
         """
         if self.grid is None:
             return None
@@ -366,7 +375,16 @@ class OrientNetEkfMethod(OrientNetMethod):
                 if best is None or rmse < best[0]:
                     best = (rmse, q_scale, r_scale)
         self.q_scale, self.r_scale = best[1], best[2]
-        self.tuning = {"q_scale": best[1], "r_scale": best[2], "rmse": best[0],
+        if self.calibrate_sigma:
+            sum_sq, sum_trace = 0.0, 0.0
+            for traj, (q_net, cov_net) in zip(usable, nets):
+                q, P = self.predictor.fuse(traj, q_net, cov_net, self.q_scale, self.r_scale)
+                errors = absolute_errors(traj, q)
+                scored = np.isfinite(errors)
+                sum_sq += float(np.sum(errors[scored] ** 2))
+                sum_trace += float(np.trace(P[scored], axis1=1, axis2=2).sum())
+            self.cov_scale = sum_sq / sum_trace
+        self.tuning = {"q_scale": best[1], "r_scale": best[2], "cov_scale": self.cov_scale, "rmse": best[0],
                        "trajectories": [t.meta.name for t in usable], "grid": grid}
         log.info("method %s: EKF tuned on %d trajectories: q_scale %g, r_scale %g (RMSE %.4f rad)", self.name,
                  len(usable), best[1], best[2], best[0])
@@ -377,7 +395,7 @@ class OrientNetEkfMethod(OrientNetMethod):
             raise ValueError(f"method '{self.name}' has a tuning grid but was not tuned (call tune_on with the "
                              f"fit split's validation trajectories first)")
         q, P = self.predictor.orientnet_ekf(traj, q_scale=self.q_scale, r_scale=self.r_scale)
-        return MethodOutput(q=q, cov=P)
+        return MethodOutput(q=q, cov=self.cov_scale * P)
 
 
 class BrossardMethod(OrientationMethod):

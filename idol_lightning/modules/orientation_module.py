@@ -4,7 +4,8 @@ With ``ekf_q_scale`` set, the quaternion EKF also runs inside training (DESIGN Â
 window's OrientNet outputs are fused with its gyro by the differentiable EKF, and the loss adds
 ``ekf_loss_weight Ã—`` the manifold NLL of the EKF's state ``(x, P)``, so the network's covariance
 learns what makes the *fused* estimate right (large where its own estimate should not be trusted).
-Validation then also reports the EKF's whole-trajectory RMSE (``val/ekf_rmse``).
+Validation then also reports the EKF's whole-trajectory RMSE (``val/ekf_rmse``). ``init_from``
+starts the network from an earlier run's checkpoint (weights only: a fine-tuning run, not a resume).
 """
 from __future__ import annotations
 
@@ -21,6 +22,18 @@ from idol_lightning.models.covariance import covariance_from_cholesky
 from idol_lightning.models.orientnet import OrientNet
 
 
+def _network_weights(path: str) -> dict[str, torch.Tensor]:
+    """OrientNet's weights from a checkpoint of this module (to start a fine-tuning run from)."""
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)["state_dict"]
+    except (OSError, KeyError, RuntimeError) as err:
+        raise ValueError(f"{path}: cannot read OrientNet weights to start from ({err})") from err
+    weights = {k[len("net."):]: v for k, v in state.items() if k.startswith("net.")}
+    if not weights:
+        raise ValueError(f"{path}: no OrientNet weights (net.*) in its state_dict")
+    return weights
+
+
 class OrientationModule(L.LightningModule):
     """Trains OrientNet (paper: Adam, lr 5e-4, batch 64, ~20 epochs).
 
@@ -35,7 +48,7 @@ class OrientationModule(L.LightningModule):
                  optimizer: Optional[Callable[..., torch.optim.Optimizer]] = None,
                  scheduler: Optional[Callable[..., Any]] = None, burn_in: int = 0,
                  net_config: Optional[dict] = None, ekf_q_scale: Optional[float] = None,
-                 ekf_r_scale: float = 1.0, ekf_loss_weight: float = 1.0) -> None:
+                 ekf_r_scale: float = 1.0, ekf_loss_weight: float = 1.0, init_from: Optional[str] = None) -> None:
         super().__init__()
         if ekf_q_scale is not None and not ekf_loss_weight >= 0:
             raise ValueError(f"OrientationModule: ekf_loss_weight must be >= 0, got {ekf_loss_weight}")
@@ -49,6 +62,8 @@ class OrientationModule(L.LightningModule):
         self.hparams["net_config"] = net.config
         self.optimizer_factory, self.scheduler_factory = optimizer, scheduler
         self.net = net
+        if init_from is not None:
+            self.net.load_state_dict(_network_weights(init_from))
         self.train_loss = MeanMetric()
         self.val_loss = MeanMetric()
         self.val_rmse = OrientationRMSE()
