@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import shutil
 import math
 import os
 import subprocess
@@ -208,3 +209,19 @@ def test_broad_run_is_labelled_broad_with_attribution_and_no_api(tmp_path):
     assert all(math.isfinite(r[BROAD_LABEL]) for r in result["rows"].values())
     md = (tmp_path / "out" / "table1.md").read_text()
     assert "| BROAD |" in md and BROAD_ATTRIBUTION in md and "api in BROAD" in md
+
+
+def test_tables_and_figures_go_to_an_offline_wandb_run(tmp_path, monkeypatch):
+    from idol_lightning.cli.table1 import log_to_wandb
+
+    (tmp_path / "table1.csv").write_text("method,building1\napi,0.1\norientnet,\n")
+    (tmp_path / "building1").mkdir()
+    shutil.copy(REPO / "docs" / "figures" / "api_error_cdf.png", tmp_path / "building1" / "cdf.png")
+    monkeypatch.setenv("WANDB_MODE", "disabled")
+    assert log_to_wandb(tmp_path, [tmp_path / "table1.csv"]) is None
+    monkeypatch.setenv("WANDB_MODE", "offline")
+    run_dir = log_to_wandb(tmp_path, [tmp_path / "table1.csv"], config={"x": 1})
+    assert run_dir.name.startswith("offline-run-") and run_dir.parent == tmp_path / "wandb"
+    assert list(run_dir.rglob("*.wandb")), "the offline run holds no data file"
+    media = [p.name for p in run_dir.rglob("*") if p.is_file()]
+    assert any(name.startswith("figures") or "cdf" in name for name in media), media

@@ -14,6 +14,10 @@ own data config (rebuilt from its resolved ``config.yaml``), the checkpoint is t
 Writes ``table1.md`` / ``table1.csv``, the pooled error CDF and one folder per building (predictions,
 scores, figures) into ``--out``.
 
+W&B: the tables (as W&B tables) and every figure (as images) are logged to one W&B run in
+``--out/wandb`` (offline unless ``WANDB_MODE`` says otherwise; ``WANDB_MODE=disabled`` or
+``--no-wandb`` turn it off). Upload later with ``wandb sync``.
+
 ``--cross-building`` (beyond the paper) also runs each building's learned methods (OrientNet,
 OrientNet + EKF, Brossard) on every other building's test set of the same dataset, and writes
 ``cross_building.md`` / ``.csv``: a row per (method, training building), a column per test building
@@ -335,6 +339,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="also test each building's learned methods in the other buildings")
     parser.add_argument("--methods", default=None, help="comma-separated subset of the methods (default: all)")
     parser.add_argument("--methods-config", type=Path, default=DEFAULT_METHODS, help="the methods YAML")
+    parser.add_argument("--no-wandb", action="store_true", help="do not log the tables and figures to W&B")
     parser.add_argument("--torch-threads", type=int, default=1,
                         help="torch threads while evaluating (default 1: batch-1 LSTM steps are too small to "
                              "share; on a loaded 2-core machine 2 threads took 40x longer)")
@@ -357,7 +362,54 @@ def table1_main(argv: Sequence[str]) -> int:
     print(result["tables"]["markdown"].read_text())
     if "cross_building" in result:
         print(result["cross_building"]["tables"]["markdown"].read_text())
+    if not args.no_wandb:
+        tables = [result["tables"]["csv"]] + ([result["cross_building"]["tables"]["csv"]] if "cross_building" in result
+                                              else [])
+        log_to_wandb(args.out, tables, config={"orientnet_runs": [str(p) for p in args.orientnet_runs],
+                                               "brossard_runs": [str(p) for p in args.brossard_runs]})
     return 0
+
+
+def _number(text: str) -> Any:
+    """A CSV cell as a float where it is one (an empty cell is None), else the text."""
+    if text == "":
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
+def log_to_wandb(out_dir: Path, tables: Sequence[Path], config: Optional[Mapping[str, Any]] = None) -> Optional[Path]:
+    """Log CSV ``tables`` (W&B tables named by file stem) and every PNG under ``out_dir`` (images,
+    keyed by their path) to one W&B run in ``out_dir/wandb``; offline unless ``WANDB_MODE`` is set.
+
+    Returns the run's folder, or None when W&B is disabled.
+    """
+    import os
+
+    import wandb
+
+    mode = os.environ.get("WANDB_MODE", "offline")
+    if mode == "disabled":
+        return None
+    out_dir = Path(out_dir)
+    (out_dir / "wandb").mkdir(parents=True, exist_ok=True)
+    run = wandb.init(project="idol-lightning", job_type="table1", name=f"table1-{out_dir.name}", dir=str(out_dir),
+                     mode=mode, config=dict(config or {}))
+    try:
+        payload: dict[str, Any] = {}
+        for path in tables:
+            with Path(path).open(newline="") as f:
+                rows = list(csv.reader(f))
+            payload[Path(path).stem] = wandb.Table(columns=rows[0], data=[[_number(v) for v in r] for r in rows[1:]])
+        for png in sorted(out_dir.rglob("*.png")):
+            if "wandb" not in png.relative_to(out_dir).parts:
+                payload["figures/" + png.relative_to(out_dir).with_suffix("").as_posix()] = wandb.Image(str(png))
+        run.log(payload)
+        return Path(run.dir).parent
+    finally:
+        run.finish()
 
 
 if __name__ == "__main__":
