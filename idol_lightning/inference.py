@@ -86,27 +86,29 @@ class OrientationPredictor:
         return q[0].numpy(), cov[0].numpy()
 
     def orientnet_ekf(self, traj: Trajectory, q_scale: float = 0.005,
-                      calibration: Optional[MagCalibration] = None, r_scale: float = 1.0):
+                      calibration: Optional[MagCalibration] = None, r_scale: float = 1.0, init_sigma: float = 1.0):
         """OrientNet fused with the raw gyro by the quaternion EKF: ``q (N, 4)``, state ``P (N, 3, 3)``.
 
-        ``q_scale`` (rad² per step) and ``r_scale`` are the EKF's (``filters/orientation_ekf.py``).
+        ``q_scale`` (rad² per step), ``r_scale`` and ``init_sigma`` (rad, the prior's σ about the first
+        OrientNet output) are the EKF's (``filters/orientation_ekf.py``).
         """
-        return self._orientnet_ekf_batch([traj], q_scale, [calibration], r_scale)[0]
+        return self._orientnet_ekf_batch([traj], q_scale, [calibration], r_scale, init_sigma)[0]
 
     @torch.no_grad()
     def fuse(self, traj: Trajectory, q_net: np.ndarray, cov_net: np.ndarray, q_scale: float = 0.005,
-             r_scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+             r_scale: float = 1.0, init_sigma: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
         """The EKF alone on OrientNet's outputs ``q_net (N, 4)``, ``cov_net (N, 3, 3)`` for ``traj``
         (from :meth:`orientnet`), so several EKF settings can share one network pass."""
         gyr = torch.from_numpy(np.asarray(traj.gyr, dtype=np.float64))[None]
         dt = torch.from_numpy(np.diff(traj.t, prepend=traj.t[0]))[None]
-        q, P = OrientationEKF(q_scale=q_scale, r_scale=r_scale)(
+        q, P = OrientationEKF(q_scale=q_scale, r_scale=r_scale, init_sigma=init_sigma)(
             gyr, dt, torch.from_numpy(np.asarray(q_net, dtype=np.float64))[None],
             torch.from_numpy(np.asarray(cov_net, dtype=np.float64))[None])
         return q[0].numpy(), P[0].numpy()
 
     def orientnet_ekf_many(self, trajectories: Sequence[Trajectory], q_scale: float = 0.005,
-                           batch_size: int = 64, r_scale: float = 1.0) -> list[tuple[np.ndarray, np.ndarray]]:
+                           batch_size: int = 64, r_scale: float = 1.0,
+                           init_sigma: float = 1.0) -> list[tuple[np.ndarray, np.ndarray]]:
         """:meth:`orientnet_ekf` for many trajectories at once: ``[(q (N_i, 4), P (N_i, 3, 3)), ...]``
         in the order given.
 
@@ -120,19 +122,20 @@ class OrientationPredictor:
         for start in range(0, len(order), batch_size):
             group = order[start:start + batch_size]
             outputs = self._orientnet_ekf_batch([trajectories[i] for i in group], q_scale, [None] * len(group),
-                                                r_scale)
+                                                r_scale, init_sigma)
             for i, out in zip(group, outputs):
                 results[i] = out
         return results
 
     def stream(self, q_scale: float = 0.005, calibration: Optional[MagCalibration] = None,
-               r_scale: float = 1.0) -> "OrientationStream":
+               r_scale: float = 1.0, init_sigma: float = 1.0) -> "OrientationStream":
         """A :class:`OrientationStream` for one live recording."""
-        return OrientationStream(self, q_scale, calibration, r_scale)
+        return OrientationStream(self, q_scale, calibration, r_scale, init_sigma)
 
     @torch.no_grad()
     def _orientnet_ekf_batch(self, trajectories: Sequence[Trajectory], q_scale: float,
-                             calibrations: Sequence[Optional[MagCalibration]], r_scale: float = 1.0):
+                             calibrations: Sequence[Optional[MagCalibration]], r_scale: float = 1.0,
+                             init_sigma: float = 1.0):
         q_net, cov_net, _ = self.network([self.inputs(t, c) for t, c in zip(trajectories, calibrations)])
         B, N = q_net.shape[:2]
         gyr = torch.zeros(B, N, 3, dtype=torch.float64)
@@ -143,7 +146,8 @@ class OrientationPredictor:
             gyr[b, :n] = torch.from_numpy(np.asarray(traj.gyr, dtype=np.float64))
             dt[b, :n] = torch.from_numpy(np.diff(traj.t, prepend=traj.t[0]))
             used[b, :n] = True
-        q, P = OrientationEKF(q_scale=q_scale, r_scale=r_scale)(gyr, dt, q_net, cov_net, update_mask=used)
+        q, P = OrientationEKF(q_scale=q_scale, r_scale=r_scale, init_sigma=init_sigma)(gyr, dt, q_net, cov_net,
+                                                                                      update_mask=used)
         return [(q[b, : len(t)].numpy().copy(), P[b, : len(t)].numpy().copy()) for b, t in enumerate(trajectories)]
 
 
@@ -156,10 +160,10 @@ class OrientationStream:
     """
 
     def __init__(self, predictor: OrientationPredictor, q_scale: float = 0.005,
-                 calibration: Optional[MagCalibration] = None, r_scale: float = 1.0) -> None:
+                 calibration: Optional[MagCalibration] = None, r_scale: float = 1.0, init_sigma: float = 1.0) -> None:
         self.predictor = predictor
         self.calibration = calibration
-        self.ekf = OrientationEKF(q_scale=q_scale, r_scale=r_scale)
+        self.ekf = OrientationEKF(q_scale=q_scale, r_scale=r_scale, init_sigma=init_sigma)
         self._lstm_state = None
         self._x: Optional[torch.Tensor] = None  # (1, 4) EKF orientation at the last sample
         self._P: Optional[torch.Tensor] = None  # (1, 3, 3)

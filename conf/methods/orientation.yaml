@@ -61,6 +61,8 @@ orientnet_ekf:
   _target_: idol_lightning.evaluation.orientation_methods.OrientNetEkfMethod
   checkpoint: null
   q_scale: 0.005         # EKF process noise Q = q_scale·I₃ (rad² per step, paper)
+  r_scale: 1.0           # factor on OrientNet's covariance (paper: 1)
+  init_sigma: 1.0        # rad, prior σ about OrientNet's first output (the initial state)
 # Beyond the paper: the same EKF with Q and a scale on OrientNet's covariance chosen by grid search
 # on the fit split's validation trajectories (never the test set); the paper chose its Q "based on
 # experimentation with our training data". r_scale > 1 allows for OrientNet's errors being

@@ -13,4 +13,5 @@ burn_in: 50          # steps at each window start not scored (LSTM warm-up from 
 ekf_q_scale: null
 ekf_r_scale: 1.0
 ekf_loss_weight: 1.0
+ekf_init_sigma: 1.0  # rad, the prior's σ about the window's first OrientNet output
 init_from: null      # an OrientNet checkpoint whose network weights start this run (fine-tuning)

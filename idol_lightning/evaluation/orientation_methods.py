@@ -306,7 +306,7 @@ class OrientNetMethod(OrientationMethod):
 
 class OrientNetEkfMethod(OrientNetMethod):
     """OrientNet fused with the gyro by the quaternion EKF (``Q = q_scale·I₃`` rad² per step, every
-    ``R_k`` times ``r_scale``).
+    ``R_k`` times ``r_scale``, the prior ``(first OrientNet output, init_sigma²·I₃)``).
 
     ``tune``: an optional grid ``{"q_scale": [...], "r_scale": [...]}``; then :meth:`tune_on` must
     pick the pair with the lowest orientation RMSE on held-out *training* trajectories (the fit
@@ -321,12 +321,14 @@ class OrientNetEkfMethod(OrientNetMethod):
 
     def __init__(self, checkpoint: str, q_scale: float = 0.005, r_scale: float = 1.0,
                  tune: Optional[Mapping[str, Sequence[float]]] = None, calibrate_sigma: bool = False,
-                 name: Optional[str] = None) -> None:
+                 init_sigma: float = 1.0, name: Optional[str] = None) -> None:
         if not q_scale >= 0:
             raise ValueError(f"OrientNetEkfMethod: q_scale must be >= 0, got {q_scale}")
         if not r_scale > 0:
             raise ValueError(f"OrientNetEkfMethod: r_scale must be > 0, got {r_scale}")
-        self.q_scale, self.r_scale = float(q_scale), float(r_scale)
+        if not init_sigma > 0:
+            raise ValueError(f"OrientNetEkfMethod: init_sigma must be > 0, got {init_sigma}")
+        self.q_scale, self.r_scale, self.init_sigma = float(q_scale), float(r_scale), float(init_sigma)
         self.grid: Optional[dict[str, list[float]]] = None
         if tune is not None:
             unknown = sorted(set(tune) - {"q_scale", "r_scale"})
@@ -367,7 +369,7 @@ class OrientNetEkfMethod(OrientNetMethod):
             for r_scale in self.grid["r_scale"]:
                 sum_sq, count = 0.0, 0
                 for traj, (q_net, cov_net) in zip(usable, nets):
-                    q, _ = self.predictor.fuse(traj, q_net, cov_net, q_scale, r_scale)
+                    q, _ = self.predictor.fuse(traj, q_net, cov_net, q_scale, r_scale, self.init_sigma)
                     errors = absolute_errors(traj, q)
                     sum_sq, count = sum_sq + float(np.nansum(errors**2)), count + int(np.isfinite(errors).sum())
                 rmse = math.sqrt(sum_sq / count)
@@ -378,7 +380,7 @@ class OrientNetEkfMethod(OrientNetMethod):
         if self.calibrate_sigma:
             sum_sq, sum_trace = 0.0, 0.0
             for traj, (q_net, cov_net) in zip(usable, nets):
-                q, P = self.predictor.fuse(traj, q_net, cov_net, self.q_scale, self.r_scale)
+                q, P = self.predictor.fuse(traj, q_net, cov_net, self.q_scale, self.r_scale, self.init_sigma)
                 errors = absolute_errors(traj, q)
                 scored = np.isfinite(errors)
                 sum_sq += float(np.sum(errors[scored] ** 2))
@@ -394,7 +396,8 @@ class OrientNetEkfMethod(OrientNetMethod):
         if self.needs_tuning:
             raise ValueError(f"method '{self.name}' has a tuning grid but was not tuned (call tune_on with the "
                              f"fit split's validation trajectories first)")
-        q, P = self.predictor.orientnet_ekf(traj, q_scale=self.q_scale, r_scale=self.r_scale)
+        q, P = self.predictor.orientnet_ekf(traj, q_scale=self.q_scale, r_scale=self.r_scale,
+                                            init_sigma=self.init_sigma)
         return MethodOutput(q=q, cov=self.cov_scale * P)
 
 

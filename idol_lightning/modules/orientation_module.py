@@ -48,7 +48,8 @@ class OrientationModule(L.LightningModule):
                  optimizer: Optional[Callable[..., torch.optim.Optimizer]] = None,
                  scheduler: Optional[Callable[..., Any]] = None, burn_in: int = 0,
                  net_config: Optional[dict] = None, ekf_q_scale: Optional[float] = None,
-                 ekf_r_scale: float = 1.0, ekf_loss_weight: float = 1.0, init_from: Optional[str] = None) -> None:
+                 ekf_r_scale: float = 1.0, ekf_loss_weight: float = 1.0, ekf_init_sigma: float = 1.0,
+                 init_from: Optional[str] = None) -> None:
         super().__init__()
         if ekf_q_scale is not None and not ekf_loss_weight >= 0:
             raise ValueError(f"OrientationModule: ekf_loss_weight must be >= 0, got {ekf_loss_weight}")
@@ -69,7 +70,8 @@ class OrientationModule(L.LightningModule):
         self.val_rmse = OrientationRMSE()
         self.test_rmse = OrientationRMSE()
         self.test_calibration = CovarianceCalibration()
-        self.ekf = None if ekf_q_scale is None else OrientationEKF(q_scale=ekf_q_scale, r_scale=ekf_r_scale)
+        self.ekf = None if ekf_q_scale is None else OrientationEKF(q_scale=ekf_q_scale, r_scale=ekf_r_scale,
+                                                                   init_sigma=ekf_init_sigma)
         self.val_ekf_rmse = OrientationRMSE()
 
     def forward(self, x: torch.Tensor, state=None):
