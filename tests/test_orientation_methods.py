@@ -233,13 +233,13 @@ def test_ekf_tuning_picks_the_grid_point_with_the_lowest_error_on_the_given_traj
     with pytest.raises(ValueError, match="r_scale > 0"):
         om.OrientNetEkfMethod(checkpoint, tune={"r_scale": [0.0]})
     assert om.OrientNetEkfMethod(checkpoint).tune_on(trajectories) is None  # nothing to tune
-    # calibrate_sigma: the covariance is scaled so that mean |δ|² = mean tr P on the tuning trajectories.
+    # calibrate_sigma: the covariance is scaled so that |δ|² / tr P averages 1 on the tuning trajectories.
     calibrated = om.OrientNetEkfMethod(checkpoint, tune={"q_scale": [1e-6]}, calibrate_sigma=True)
     calibrated.tune_on(trajectories)
     outs = [calibrated(t) for t in trajectories]
     errors = np.concatenate([om.absolute_errors(t, o.q) for t, o in zip(trajectories, outs)])
     traces = np.concatenate([np.trace(o.cov, axis1=1, axis2=2) for o in outs])
-    assert np.mean(errors**2) == pytest.approx(np.mean(traces), rel=1e-6) and calibrated.cov_scale != 1.0
+    assert np.mean(errors**2 / traces) == pytest.approx(1.0, rel=1e-6) and calibrated.cov_scale != 1.0
     with pytest.raises(ValueError, match="calibrate_sigma needs tune"):
         om.OrientNetEkfMethod(checkpoint, calibrate_sigma=True)
 

@@ -67,7 +67,7 @@ orientnet_ekf:
 # on the fit split's validation trajectories (never the test set); the paper chose its Q "based on
 # experimentation with our training data". r_scale > 1 allows for OrientNet's errors being
 # correlated over seconds where the EKF treats its 100 measurements a second as independent.
-# calibrate_sigma: one factor on the state covariance fitted on the same trajectories (E|δ|² = tr P).
+# calibrate_sigma: one factor on the state covariance fitted on the same trajectories (|δ|²/tr P averages 1).
 orientnet_ekf_tuned:
   _target_: idol_lightning.evaluation.orientation_methods.OrientNetEkfMethod
   checkpoint: null

@@ -313,8 +313,10 @@ class OrientNetEkfMethod(OrientNetMethod):
     split's validation part) before the method runs: the paper set its ``Q`` "based on
     experimentation with our training data", and this makes that experiment a reproducible step.
     ``calibrate_sigma`` (with ``tune``): :meth:`tune_on` also fits one factor ``c²`` on the state
-    covariance, ``Σ e² / Σ tr P`` over the same trajectories (so that ``E|δ|² = tr(c² P)`` there, as
-    for a Gaussian error), and the method outputs ``c² P``; orientations are unchanged.
+    covariance, the mean of ``e² / tr P`` over the steps of the same trajectories (the maximum
+    likelihood scale when ``|δ|² / tr(c² P)`` should average 1, as for a Gaussian error; per-step
+    ratios, so the prior's large ``P`` at the first steps does not dilute it), and the method
+    outputs ``c² P``; orientations are unchanged.
     """
 
     name = "orientnet_ekf"
@@ -378,14 +380,13 @@ class OrientNetEkfMethod(OrientNetMethod):
                     best = (rmse, q_scale, r_scale)
         self.q_scale, self.r_scale = best[1], best[2]
         if self.calibrate_sigma:
-            sum_sq, sum_trace = 0.0, 0.0
+            ratios = []
             for traj, (q_net, cov_net) in zip(usable, nets):
                 q, P = self.predictor.fuse(traj, q_net, cov_net, self.q_scale, self.r_scale, self.init_sigma)
                 errors = absolute_errors(traj, q)
                 scored = np.isfinite(errors)
-                sum_sq += float(np.sum(errors[scored] ** 2))
-                sum_trace += float(np.trace(P[scored], axis1=1, axis2=2).sum())
-            self.cov_scale = sum_sq / sum_trace
+                ratios.append(errors[scored] ** 2 / np.trace(P[scored], axis1=1, axis2=2))
+            self.cov_scale = float(np.mean(np.concatenate(ratios)))
         self.tuning = {"q_scale": best[1], "r_scale": best[2], "cov_scale": self.cov_scale, "rmse": best[0],
                        "trajectories": [t.meta.name for t in usable], "grid": grid}
         log.info("method %s: EKF tuned on %d trajectories: q_scale %g, r_scale %g (RMSE %.4f rad)", self.name,
