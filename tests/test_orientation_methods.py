@@ -244,6 +244,19 @@ def test_ekf_tuning_picks_the_grid_point_with_the_lowest_error_on_the_given_traj
         om.OrientNetEkfMethod(checkpoint, calibrate_sigma=True)
 
 
+def test_ekf_with_a_gyro_bias_state_removes_the_drift_the_paper_filter_keeps(checkpoint):
+    """Same Q and R; the synthetic gyro's constant bias is what the bias state learns."""
+    traj = synthetic_trajectory(seconds=6.0)
+    plain = om.OrientNetEkfMethod(checkpoint, q_scale=1e-6)(traj)
+    with_bias = om.OrientNetEkfMethod(checkpoint, q_scale=1e-6, gyro_bias={"bias_sigma": 0.05})(traj)
+    assert with_bias.q.shape == (len(traj), 4) and with_bias.cov.shape == (len(traj), 3, 3)
+    assert not np.allclose(with_bias.q, plain.q)
+    with pytest.raises(ValueError, match="gyro_bias has unknown keys"):
+        om.OrientNetEkfMethod(checkpoint, gyro_bias={"walk": 1.0})
+    with pytest.raises(ValueError, match="bias_sigma must be finite and > 0"):
+        om.OrientNetEkfMethod(checkpoint, gyro_bias={"bias_sigma": 0.0})
+
+
 def test_brossard_loads_its_checkpoint_and_integrates_the_denoised_gyro_from_the_truth(traj, tmp_path):
     """A denoiser whose (constant) correction is minus the synthetic gyro bias beats plain integration."""
     torch.manual_seed(0)
@@ -272,7 +285,7 @@ def methods_config():
 def test_methods_config_composes_and_instantiates(checkpoint, caplog):
     cfg = methods_config()
     assert set(cfg) == {"api", "gyro", "madgwick", "mahony", "vqf", "muse", "brossard", "orientnet",
-                        "orientnet_ekf", "orientnet_ekf_tuned"}
+                        "orientnet_ekf", "orientnet_ekf_tuned", "orientnet_ekf_bias"}
     for node in cfg.values():
         hydra.utils.get_class(node._target_)
     with caplog.at_level("INFO", logger=om.__name__):
@@ -293,7 +306,9 @@ def test_methods_config_composes_and_instantiates(checkpoint, caplog):
     cfg.vqf.calibration = "auto"
     assert isinstance(learned["orientnet_ekf"], om.OrientNetEkfMethod) and "brossard" not in learned
     both = om.instantiate_methods(cfg, {"orientnet": checkpoint, "brossard": "b.ckpt"})
-    assert [m.name for m in both][-4:] == ["brossard", "orientnet", "orientnet_ekf", "orientnet_ekf_tuned"]
+    assert [m.name for m in both][-5:] == ["brossard", "orientnet", "orientnet_ekf", "orientnet_ekf_tuned",
+                                           "orientnet_ekf_bias"]
+    assert learned["orientnet_ekf_bias"].gyro_bias == {"bias_walk": 1e-10, "bias_sigma": 0.02}
     assert learned["orientnet_ekf_tuned"].needs_tuning and not learned["orientnet_ekf"].needs_tuning
     with pytest.raises(ValueError, match="unknown checkpoint kinds"):
         om.instantiate_methods(cfg, {"ronin": "x"})

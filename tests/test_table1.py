@@ -33,8 +33,8 @@ from test_orientation_methods import one_torch_thread, save_checkpoint  # noqa: 
 REPO = Path(__file__).resolve().parents[1]
 BROAD = REPO.parent / "shared" / "data" / "broad"
 ALL_METHODS = ["api", "gyro", "madgwick", "mahony", "vqf", "muse", "brossard", "orientnet", "orientnet_ekf",
-               "orientnet_ekf_tuned"]
-LEARNED = ["brossard", "orientnet", "orientnet_ekf", "orientnet_ekf_tuned"]
+               "orientnet_ekf_tuned", "orientnet_ekf_bias"]
+LEARNED = ["brossard", "orientnet", "orientnet_ekf", "orientnet_ekf_tuned", "orientnet_ekf_bias"]
 BUILDINGS = ["building1", "building3"]
 
 
@@ -118,7 +118,7 @@ def test_cross_building_table(table):
     for method in ("madgwick", "vqf", "muse"):
         ref = rows[f"{method} (untrained, reference)"]
         assert [float(ref[b]) for b in BUILDINGS] == pytest.approx([float(table1_rows[method][b]) for b in BUILDINGS])
-    assert list(rows)[:8] == [f"{m}, trained in {b}" for m in LEARNED for b in BUILDINGS]
+    assert list(rows)[:10] == [f"{m}, trained in {b}" for m in LEARNED for b in BUILDINGS]
 
 
 # ------------------------------------------------------------------- prepared run folders

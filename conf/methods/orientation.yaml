@@ -75,3 +75,16 @@ orientnet_ekf_tuned:
     q_scale: [5.0e-3, 1.0e-3, 1.0e-4, 1.0e-5, 1.0e-6, 1.0e-7, 1.0e-8]
     r_scale: [1.0, 3.0, 10.0, 30.0, 100.0]
   calibrate_sigma: true
+# Beyond the paper: the EKF with the gyro bias as three more states (filters/gyro_bias_ekf.py),
+# tuned and calibrated the same way. Without a bias state a phone gyro's turn-on bias (~0.01 rad/s)
+# becomes a drift that only OrientNet's measurements can pull back.
+orientnet_ekf_bias:
+  _target_: idol_lightning.evaluation.orientation_methods.OrientNetEkfMethod
+  checkpoint: null
+  gyro_bias:
+    bias_walk: 1.0e-10   # (rad/s)² per step
+    bias_sigma: 0.02     # rad/s, prior σ per axis
+  tune:
+    q_scale: [1.0e-6, 1.0e-7, 1.0e-8, 1.0e-9]
+    r_scale: [1.0, 10.0, 100.0, 1000.0]
+  calibrate_sigma: true

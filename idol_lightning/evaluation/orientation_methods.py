@@ -50,6 +50,7 @@ from idol_lightning.baselines.orientation.brossard import brossard
 from idol_lightning.calibration.magnetometer import MagCalibration, calibration_samples, fit_ellipsoid
 from idol_lightning.data.trajectory import Trajectory
 from idol_lightning.evaluation.scorer import ALIGN_MODES
+from idol_lightning.filters.gyro_bias_ekf import GyroBiasEKF
 from idol_lightning.metrics import align_orientation, orientation_errors
 from idol_lightning.modules.gyro_denoising_module import GyroDenoisingModule
 
@@ -312,6 +313,9 @@ class OrientNetEkfMethod(OrientNetMethod):
     pick the pair with the lowest orientation RMSE on held-out *training* trajectories (the fit
     split's validation part) before the method runs: the paper set its ``Q`` "based on
     experimentation with our training data", and this makes that experiment a reproducible step.
+    ``gyro_bias`` (beyond the paper): fuse with :class:`~idol_lightning.filters.gyro_bias_ekf.GyroBiasEKF`,
+    the same EKF with the gyro bias as three more states; a mapping of its ``bias_walk`` and
+    ``bias_sigma`` (``{}`` for their defaults), or None for the paper's filter.
     ``calibrate_sigma`` (with ``tune``): :meth:`tune_on` also fits one factor ``c²`` on the state
     covariance, the mean of ``e² / tr P`` over the steps of the same trajectories (the maximum
     likelihood scale when ``|δ|² / tr(c² P)`` should average 1, as for a Gaussian error; per-step
@@ -323,7 +327,8 @@ class OrientNetEkfMethod(OrientNetMethod):
 
     def __init__(self, checkpoint: str, q_scale: float = 0.005, r_scale: float = 1.0,
                  tune: Optional[Mapping[str, Sequence[float]]] = None, calibrate_sigma: bool = False,
-                 init_sigma: float = 1.0, name: Optional[str] = None) -> None:
+                 init_sigma: float = 1.0, gyro_bias: Optional[Mapping[str, float]] = None,
+                 name: Optional[str] = None) -> None:
         if not q_scale >= 0:
             raise ValueError(f"OrientNetEkfMethod: q_scale must be >= 0, got {q_scale}")
         if not r_scale > 0:
@@ -331,6 +336,12 @@ class OrientNetEkfMethod(OrientNetMethod):
         if not init_sigma > 0:
             raise ValueError(f"OrientNetEkfMethod: init_sigma must be > 0, got {init_sigma}")
         self.q_scale, self.r_scale, self.init_sigma = float(q_scale), float(r_scale), float(init_sigma)
+        self.gyro_bias = None if gyro_bias is None else dict(gyro_bias)
+        if self.gyro_bias is not None:
+            unknown = sorted(set(self.gyro_bias) - {"bias_walk", "bias_sigma"})
+            if unknown:
+                raise ValueError(f"OrientNetEkfMethod: gyro_bias has unknown keys {unknown} (use bias_walk, bias_sigma)")
+            GyroBiasEKF(**self.gyro_bias)  # bad values fail here, at construction
         self.grid: Optional[dict[str, list[float]]] = None
         if tune is not None:
             unknown = sorted(set(tune) - {"q_scale", "r_scale"})
@@ -371,7 +382,7 @@ class OrientNetEkfMethod(OrientNetMethod):
             for r_scale in self.grid["r_scale"]:
                 sum_sq, count = 0.0, 0
                 for traj, (q_net, cov_net) in zip(usable, nets):
-                    q, _ = self.predictor.fuse(traj, q_net, cov_net, q_scale, r_scale, self.init_sigma)
+                    q, _ = self._fuse(traj, q_net, cov_net, q_scale, r_scale)
                     errors = absolute_errors(traj, q)
                     sum_sq, count = sum_sq + float(np.nansum(errors**2)), count + int(np.isfinite(errors).sum())
                 rmse = math.sqrt(sum_sq / count)
@@ -382,7 +393,7 @@ class OrientNetEkfMethod(OrientNetMethod):
         if self.calibrate_sigma:
             ratios = []
             for traj, (q_net, cov_net) in zip(usable, nets):
-                q, P = self.predictor.fuse(traj, q_net, cov_net, self.q_scale, self.r_scale, self.init_sigma)
+                q, P = self._fuse(traj, q_net, cov_net, self.q_scale, self.r_scale)
                 errors = absolute_errors(traj, q)
                 scored = np.isfinite(errors)
                 ratios.append(errors[scored] ** 2 / np.trace(P[scored], axis1=1, axis2=2))
@@ -397,9 +408,21 @@ class OrientNetEkfMethod(OrientNetMethod):
         if self.needs_tuning:
             raise ValueError(f"method '{self.name}' has a tuning grid but was not tuned (call tune_on with the "
                              f"fit split's validation trajectories first)")
-        q, P = self.predictor.orientnet_ekf(traj, q_scale=self.q_scale, r_scale=self.r_scale,
-                                            init_sigma=self.init_sigma)
+        if self.gyro_bias is None:
+            q, P = self.predictor.orientnet_ekf(traj, q_scale=self.q_scale, r_scale=self.r_scale,
+                                                init_sigma=self.init_sigma)
+        else:
+            q, P = self._fuse(traj, *self.predictor.orientnet(traj), self.q_scale, self.r_scale)
         return MethodOutput(q=q, cov=self.cov_scale * P)
+
+    def _fuse(self, traj: Trajectory, q_net: np.ndarray, cov_net: np.ndarray, q_scale: float,
+              r_scale: float) -> tuple[np.ndarray, np.ndarray]:
+        """This method's filter on OrientNet's outputs for ``traj``: ``q (N, 4)``, ``P (N, 3, 3)``."""
+        if self.gyro_bias is None:
+            return self.predictor.fuse(traj, q_net, cov_net, q_scale, r_scale, self.init_sigma)
+        ekf = GyroBiasEKF(q_scale=q_scale, r_scale=r_scale, init_sigma=self.init_sigma, **self.gyro_bias)
+        q, P, _ = ekf(traj.gyr[None], np.diff(traj.t, prepend=traj.t[0])[None], q_net[None], cov_net[None])
+        return q[0], P[0]
 
 
 class BrossardMethod(OrientationMethod):
