@@ -33,7 +33,7 @@ from idol_lightning.data.simulator import simulate_dataset
 from idol_lightning.data.trajectory import Trajectory
 from idol_lightning.evaluation.predictions import prediction_path, write_prediction
 from idol_lightning.evaluation.scorer import score
-from idol_lightning.filters import OrientationEKF
+from idol_lightning.filters import GyroBiasEKF, OrientationEKF
 from idol_lightning.inference import OrientationPredictor
 from idol_lightning.models.orientnet import OrientNet
 from idol_lightning.modules.orientation_module import OrientationModule
@@ -142,6 +142,13 @@ def bench_offline(predictor: OrientationPredictor, batch: list[Trajectory], thre
         _, wall, cpu = timed(lambda: ekf(gyr, dt, q_net, cov_net, update_mask=used), repeat=2)
     rows.append(Row("EKF batched, fast path", f"batch {B}, {N} steps, {1e6 * wall / N:.0f} µs per step",
                     data / wall, "s of data / s", OFFLINE_TARGET, cpu_share=cpu / wall))
+
+    # The EKF with a gyro-bias state (numpy, evaluation only) on the same batch.
+    bias_ekf = GyroBiasEKF()
+    _, wall, cpu = timed(lambda: bias_ekf(gyr.numpy(), dt.numpy(), q_net.double().numpy(), cov_net.double().numpy(),
+                                          update_mask=used.numpy()))
+    rows.append(Row("EKF with gyro-bias state, batched", f"batch {B}, {N} steps, {1e6 * wall / N:.0f} µs per step",
+                    data / wall, "s of data / s", target_note="beyond the paper, no target", cpu_share=cpu / wall))
 
     # The differentiable reference path (training uses it) on the first steps, one torch thread
     # (its best: each of its ~100 torch calls per step is tiny).

@@ -50,7 +50,7 @@ from idol_lightning.baselines.orientation.brossard import brossard
 from idol_lightning.calibration.magnetometer import MagCalibration, calibration_samples, fit_ellipsoid
 from idol_lightning.data.trajectory import Trajectory
 from idol_lightning.evaluation.scorer import ALIGN_MODES
-from idol_lightning.filters.gyro_bias_ekf import GyroBiasEKF
+from idol_lightning.filters import GyroBiasEKF
 from idol_lightning.metrics import align_orientation, orientation_errors
 from idol_lightning.modules.gyro_denoising_module import GyroDenoisingModule
 
