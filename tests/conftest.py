@@ -14,6 +14,19 @@ REPO = Path(__file__).resolve().parents[1]
 CONFIG_DIR = str(REPO / "conf")
 
 
+@pytest.fixture(scope="module")
+def one_torch_thread():
+    """One torch thread for a module's tests (opt in with ``pytestmark = pytest.mark.usefixtures(...)``):
+    batch-1 LSTM steps and the EKF's reference path are many tiny calls, and on a loaded 2-core
+    machine extra threads only wait on each other."""
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
 @pytest.fixture(scope="session")
 def tiny_root(tmp_path_factory) -> Path:
     """The ``tiny`` simulator preset, seed 0, in the IDOL layout."""

@@ -16,13 +16,7 @@ from idol_lightning.modules.orientation_module import OrientationModule
 RATE = 100.0
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_torch_thread():
-    """Batch-1 LSTM and EKF steps are tiny: on a loaded 2-core machine extra threads only wait."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 @pytest.fixture(scope="module")

@@ -14,13 +14,9 @@ from idol_lightning.evaluation import orientation_methods as om
 from idol_lightning.evaluation import prediction_path, read_prediction
 from idol_lightning.evaluation.figures import cdf_figure, error_over_time_figure, sigma_figure
 from idol_lightning.evaluation.orientation_benchmark import aligned_errors, run_orientation_benchmark, table1
-from test_orientation_methods import (  # noqa: F401 (one_torch_thread is an autouse fixture)
-    all_methods,
-    methods_config,
-    one_torch_thread,
-    save_checkpoint,
-    synthetic_trajectory,
-)
+from test_orientation_methods import all_methods, methods_config, save_checkpoint, synthetic_trajectory
+
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 PNG = b"\x89PNG\r\n\x1a\n"
 

@@ -13,13 +13,7 @@ DT = 0.01
 PATHS = ("fast", "reference")
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_torch_thread():
-    """The reference path is many tiny torch calls: on a loaded 2-core machine extra threads only wait."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def run(ekf: OrientationEKF, path: str, gyr, dt, meas_q, meas_R, q0=None, P0=None, update_mask=None):

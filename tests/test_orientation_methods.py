@@ -72,13 +72,7 @@ def angle_rms(q_gt, q) -> float:
     return float(np.sqrt(np.mean(np.sum(G.boxminus(q_gt, q) ** 2, axis=1))))
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_torch_thread():
-    """Batch-1 LSTM steps are tiny: on a loaded 2-core machine extra threads only wait on each other."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 @pytest.fixture(scope="module")

@@ -28,8 +28,9 @@ from idol_lightning.cli.table1 import (
     table1_main,
 )
 from idol_lightning.data.broad_reader import BROAD_ATTRIBUTION, read_broad_root
-from test_orientation_methods import one_torch_thread, save_checkpoint  # noqa: F401 (autouse fixture)
+from test_orientation_methods import save_checkpoint
 
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 REPO = Path(__file__).resolve().parents[1]
 BROAD = REPO.parent / "shared" / "data" / "broad"
 ALL_METHODS = ["api", "gyro", "madgwick", "mahony", "vqf", "muse", "brossard", "orientnet", "orientnet_ekf",
