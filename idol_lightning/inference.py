@@ -99,12 +99,9 @@ class OrientationPredictor:
              r_scale: float = 1.0, init_sigma: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
         """The EKF alone on OrientNet's outputs ``q_net (N, 4)``, ``cov_net (N, 3, 3)`` for ``traj``
         (from :meth:`orientnet`), so several EKF settings can share one network pass."""
-        gyr = torch.from_numpy(np.asarray(traj.gyr, dtype=np.float64))[None]
-        dt = torch.from_numpy(np.diff(traj.t, prepend=traj.t[0]))[None]
-        q, P = OrientationEKF(q_scale=q_scale, r_scale=r_scale, init_sigma=init_sigma)(
-            gyr, dt, torch.from_numpy(np.asarray(q_net, dtype=np.float64))[None],
-            torch.from_numpy(np.asarray(cov_net, dtype=np.float64))[None])
-        return q[0].numpy(), P[0].numpy()
+        ekf = OrientationEKF(q_scale=q_scale, r_scale=r_scale, init_sigma=init_sigma)
+        return self._fuse_batch([traj], torch.from_numpy(np.asarray(q_net))[None],
+                                torch.from_numpy(np.asarray(cov_net))[None], ekf)[0]
 
     def orientnet_ekf_many(self, trajectories: Sequence[Trajectory], q_scale: float = 0.005,
                            batch_size: int = 64, r_scale: float = 1.0,
@@ -137,6 +134,13 @@ class OrientationPredictor:
                              calibrations: Sequence[Optional[MagCalibration]], r_scale: float = 1.0,
                              init_sigma: float = 1.0):
         q_net, cov_net, _ = self.network([self.inputs(t, c) for t, c in zip(trajectories, calibrations)])
+        ekf = OrientationEKF(q_scale=q_scale, r_scale=r_scale, init_sigma=init_sigma)
+        return self._fuse_batch(trajectories, q_net, cov_net, ekf)
+
+    @staticmethod
+    def _fuse_batch(trajectories: Sequence[Trajectory], q_net: torch.Tensor, cov_net: torch.Tensor,
+                    ekf: OrientationEKF) -> list[tuple[np.ndarray, np.ndarray]]:
+        """``ekf`` over padded network outputs ``(B, N, ...)`` of ``trajectories``; padding masked and dropped."""
         B, N = q_net.shape[:2]
         gyr = torch.zeros(B, N, 3, dtype=torch.float64)
         dt = torch.zeros(B, N, dtype=torch.float64)
@@ -146,8 +150,7 @@ class OrientationPredictor:
             gyr[b, :n] = torch.from_numpy(np.asarray(traj.gyr, dtype=np.float64))
             dt[b, :n] = torch.from_numpy(np.diff(traj.t, prepend=traj.t[0]))
             used[b, :n] = True
-        q, P = OrientationEKF(q_scale=q_scale, r_scale=r_scale, init_sigma=init_sigma)(gyr, dt, q_net, cov_net,
-                                                                                      update_mask=used)
+        q, P = ekf(gyr, dt, q_net, cov_net, update_mask=used)
         return [(q[b, : len(t)].numpy().copy(), P[b, : len(t)].numpy().copy()) for b, t in enumerate(trajectories)]
 
 

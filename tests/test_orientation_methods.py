@@ -12,6 +12,8 @@ import torch
 from hydra import compose, initialize_config_dir
 
 from idol_lightning import geometry as G
+from idol_lightning.evaluation.scorer import aligned_errors
+from idol_lightning.filters import GyroBiasEKF
 from idol_lightning.baselines.orientation import gyro_integration
 from idol_lightning.calibration.magnetometer import MagCalibration, fit_ellipsoid
 from idol_lightning.data.trajectory import Trajectory, TrajectoryMeta
@@ -220,7 +222,7 @@ def test_ekf_tuning_picks_the_grid_point_with_the_lowest_error_on_the_given_traj
     assert info["rmse"] == min(info["grid"].values())
     assert (method.q_scale, method.r_scale) == (info["q_scale"], info["r_scale"]) and not method.needs_tuning
     # The chosen pair's RMSE is what the method then scores on those trajectories.
-    errors = np.concatenate([om.absolute_errors(t, method(t).q) for t in trajectories])
+    errors = np.concatenate([aligned_errors(t, method(t).q) for t in trajectories])
     assert math.sqrt(np.mean(errors**2)) == pytest.approx(info["rmse"], rel=1e-6)
     with pytest.raises(ValueError, match="unknown keys"):
         om.OrientNetEkfMethod(checkpoint, tune={"Q": [1.0]})
@@ -231,20 +233,25 @@ def test_ekf_tuning_picks_the_grid_point_with_the_lowest_error_on_the_given_traj
     calibrated = om.OrientNetEkfMethod(checkpoint, tune={"q_scale": [1e-6]}, calibrate_sigma=True)
     calibrated.tune_on(trajectories)
     outs = [calibrated(t) for t in trajectories]
-    errors = np.concatenate([om.absolute_errors(t, o.q) for t, o in zip(trajectories, outs)])
+    errors = np.concatenate([aligned_errors(t, o.q) for t, o in zip(trajectories, outs)])
     traces = np.concatenate([np.trace(o.cov, axis1=1, axis2=2) for o in outs])
     assert np.mean(errors**2 / traces) == pytest.approx(1.0, rel=1e-6) and calibrated.cov_scale != 1.0
     with pytest.raises(ValueError, match="calibrate_sigma needs tune"):
         om.OrientNetEkfMethod(checkpoint, calibrate_sigma=True)
 
 
-def test_ekf_with_a_gyro_bias_state_removes_the_drift_the_paper_filter_keeps(checkpoint):
-    """Same Q and R; the synthetic gyro's constant bias is what the bias state learns."""
+def test_gyro_bias_option_fuses_with_the_bias_state_ekf(checkpoint):
+    """``gyro_bias`` swaps the paper's EKF for GyroBiasEKF on the same OrientNet outputs."""
     traj = synthetic_trajectory(seconds=6.0)
-    plain = om.OrientNetEkfMethod(checkpoint, q_scale=1e-6)(traj)
-    with_bias = om.OrientNetEkfMethod(checkpoint, q_scale=1e-6, gyro_bias={"bias_sigma": 0.05})(traj)
-    assert with_bias.q.shape == (len(traj), 4) and with_bias.cov.shape == (len(traj), 3, 3)
-    assert not np.allclose(with_bias.q, plain.q)
+    method = om.OrientNetEkfMethod(checkpoint, q_scale=1e-6, r_scale=3.0, gyro_bias={"bias_sigma": 0.05})
+    out = method(traj)
+    q_net, cov_net = method.predictor.orientnet(traj)
+    q, P, _ = GyroBiasEKF(q_scale=1e-6, r_scale=3.0, bias_sigma=0.05)(
+        traj.gyr[None], np.diff(traj.t, prepend=traj.t[0])[None], q_net[None], cov_net[None])
+    np.testing.assert_allclose(out.q, q[0] / np.linalg.norm(q[0], axis=1, keepdims=True), atol=1e-12)
+    np.testing.assert_allclose(out.cov, P[0], atol=1e-15)
+    plain = om.OrientNetEkfMethod(checkpoint, q_scale=1e-6, r_scale=3.0)(traj)
+    assert G.angle_error(plain.q, out.q).max() > 1e-4  # the bias state changes the estimate
     with pytest.raises(ValueError, match="gyro_bias has unknown keys"):
         om.OrientNetEkfMethod(checkpoint, gyro_bias={"walk": 1.0})
     with pytest.raises(ValueError, match="bias_sigma must be finite and > 0"):

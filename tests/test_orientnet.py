@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import math
 
+import lightning
 import pytest
 import torch
 
@@ -138,6 +139,12 @@ def test_init_from_starts_the_network_from_a_checkpoints_weights(tmp_path):
     started = OrientationModule(net=OrientNet(hidden_size=8, head_width=8), init_from=str(path))
     for key, value in trained.net.state_dict().items():
         assert torch.equal(started.net.state_dict()[key], value), key
+    # The starting file is not part of the new run's checkpoint: it loads after that file is gone.
+    assert "init_from" not in started.hparams
+    torch.save({"state_dict": started.state_dict(), "hyper_parameters": dict(started.hparams),
+                "pytorch-lightning_version": lightning.__version__}, tmp_path / "fine_tuned.ckpt")
+    path.unlink()
+    OrientationModule.load_from_checkpoint(tmp_path / "fine_tuned.ckpt", map_location="cpu")
     torch.save({"state_dict": {"other.weight": torch.zeros(1)}}, tmp_path / "other.ckpt")
     with pytest.raises(ValueError, match="no OrientNet weights"):
         OrientationModule(net=OrientNet(hidden_size=8, head_width=8), init_from=str(tmp_path / "other.ckpt"))

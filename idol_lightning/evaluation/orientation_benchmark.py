@@ -34,8 +34,8 @@ from idol_lightning.evaluation.orientation_methods import (
     instantiate_methods,
 )
 from idol_lightning.evaluation.predictions import prediction_path, write_prediction
-from idol_lightning.evaluation.scorer import ALL, score, write_report
-from idol_lightning.metrics import SIGMA_LEVELS, align_heading, align_orientation, error_stats, orientation_errors
+from idol_lightning.evaluation.scorer import ALL, aligned_errors, score, write_report
+from idol_lightning.metrics import SIGMA_LEVELS, error_stats
 
 log = logging.getLogger(__name__)
 
@@ -45,27 +45,6 @@ _SHARE_KEYS = tuple(f"within_{k:g}sigma" for k in SIGMA_LEVELS)
 def building_group(meta: TrajectoryMeta) -> str:
     """``building<k>``, or the dataset name for data without buildings (BROAD)."""
     return f"building{meta.building}" if meta.building is not None else meta.dataset
-
-
-def aligned_errors(traj: Trajectory, q: np.ndarray, align: str) -> np.ndarray:
-    """Per-step angle error (rad) of ``q (N, 4)`` as the scorer computes it; NaN where not scored.
-
-    Scored steps have a finite ground truth and lie inside ``traj.mask``; ``align="start"`` (and
-    ``"start_yaw"``) aligns once at the first scored step, ``"heading"`` by the heading offset
-    over the scored steps.
-    """
-    valid = np.isfinite(traj.q_gt).all(axis=1)
-    if traj.mask is not None:
-        valid &= np.asarray(traj.mask, dtype=bool)
-    errors = np.full(len(traj), np.nan)
-    if not valid.any():
-        return errors
-    if align == "heading":
-        q = align_heading(q, traj.q_gt, valid)
-    elif align != "none":
-        q = align_orientation(q, traj.q_gt, at=int(np.argmax(valid)))
-    errors[valid] = orientation_errors(traj.q_gt[valid], q[valid]).numpy()
-    return errors
 
 
 @dataclass
@@ -200,8 +179,8 @@ def run_orientation_benchmark(trajectories: Sequence[Trajectory], methods: Seque
     aligns = ", ".join(f"{m.name}: {m.align}" for m in methods if m.name in rows)
     all_notes = [f"Alignment to the ground truth ({aligns}): 'heading' rotates the estimate about the vertical "
                  f"by one heading offset per trajectory (the circular mean over its steps), 'start' aligns once "
-                 f"by the initial orientation, 'none' scores the output as it is.", *(f"Skipped: {k} ({v})." for k, v in skipped.items()),
-                 *notes]
+                 f"by the initial orientation, 'none' scores the output as it is.",
+                 *(f"Skipped: {k} ({v})." for k, v in skipped.items()), *notes]
     tables = write_table(rows, groups, out_dir, all_notes)
     figures = _figures(out_dir, scores, example_traj, example_out)
     return {"rows": rows, "groups": groups, "scores": scores, "results": results, "seconds": seconds,

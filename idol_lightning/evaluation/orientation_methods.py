@@ -49,9 +49,9 @@ from idol_lightning.baselines.orientation import MuseParams, gyro_integration, m
 from idol_lightning.baselines.orientation.brossard import brossard
 from idol_lightning.calibration.magnetometer import MagCalibration, calibration_samples, fit_ellipsoid
 from idol_lightning.data.trajectory import Trajectory
-from idol_lightning.evaluation.scorer import ALIGN_MODES
+from idol_lightning.evaluation.scorer import ALIGN_MODES, aligned_errors
 from idol_lightning.filters import GyroBiasEKF
-from idol_lightning.metrics import align_orientation, orientation_errors
+from idol_lightning.metrics import align_orientation
 from idol_lightning.modules.gyro_denoising_module import GyroDenoisingModule
 
 log = logging.getLogger(__name__)
@@ -79,6 +79,7 @@ class OrientationMethod(ABC):
     needs_checkpoint: ClassVar[Optional[str]] = None
     # Kind of checkpoint the method uses when given one (filled in by ``instantiate_methods``).
     uses_checkpoint: ClassVar[Optional[str]] = None
+    needs_tuning: bool = False  # True until tune_on has run, for methods with a tuning grid
 
     def __init__(self, name: Optional[str] = None, align: Optional[str] = None) -> None:
         if name is not None:
@@ -87,8 +88,6 @@ class OrientationMethod(ABC):
             if align not in ALIGN_MODES:
                 raise ValueError(f"{type(self).__name__}: align must be one of {ALIGN_MODES}, got {align!r}")
             self.align = align
-
-    needs_tuning: bool = False  # True until tune_on has run, for methods with a tuning grid
 
     def unavailable(self, traj: Trajectory) -> Optional[str]:
         """Why the method cannot run on ``traj`` (a missing input), or None."""
@@ -134,16 +133,6 @@ def _first_finite(q: np.ndarray) -> int:
 def _from_true_start(traj: Trajectory, q_rel: np.ndarray) -> np.ndarray:
     """Relative orientations ``q_rel`` re-expressed so they equal the ground truth at its first finite step."""
     return align_orientation(q_rel, traj.q_gt, at=_first_finite(traj.q_gt))
-
-
-def absolute_errors(traj: Trajectory, q: np.ndarray) -> np.ndarray:
-    """Per-step angle error (rad) of an absolute estimate; NaN where the ground truth is missing or masked."""
-    valid = np.isfinite(traj.q_gt).all(axis=1)
-    if traj.mask is not None:
-        valid &= np.asarray(traj.mask, dtype=bool)
-    errors = np.full(len(traj), np.nan)
-    errors[valid] = orientation_errors(traj.q_gt[valid], q[valid]).numpy()
-    return errors
 
 
 def _need_ground_truth(traj: Trajectory) -> Optional[str]:
@@ -383,7 +372,7 @@ class OrientNetEkfMethod(OrientNetMethod):
                 sum_sq, count = 0.0, 0
                 for traj, (q_net, cov_net) in zip(usable, nets):
                     q, _ = self._fuse(traj, q_net, cov_net, q_scale, r_scale)
-                    errors = absolute_errors(traj, q)
+                    errors = aligned_errors(traj, q)
                     sum_sq, count = sum_sq + float(np.nansum(errors**2)), count + int(np.isfinite(errors).sum())
                 rmse = math.sqrt(sum_sq / count)
                 grid[f"{q_scale:g},{r_scale:g}"] = rmse
@@ -394,7 +383,7 @@ class OrientNetEkfMethod(OrientNetMethod):
             ratios = []
             for traj, (q_net, cov_net) in zip(usable, nets):
                 q, P = self._fuse(traj, q_net, cov_net, self.q_scale, self.r_scale)
-                errors = absolute_errors(traj, q)
+                errors = aligned_errors(traj, q)
                 scored = np.isfinite(errors)
                 ratios.append(errors[scored] ** 2 / np.trace(P[scored], axis1=1, axis2=2))
             self.cov_scale = float(np.mean(np.concatenate(ratios)))
@@ -408,11 +397,7 @@ class OrientNetEkfMethod(OrientNetMethod):
         if self.needs_tuning:
             raise ValueError(f"method '{self.name}' has a tuning grid but was not tuned (call tune_on with the "
                              f"fit split's validation trajectories first)")
-        if self.gyro_bias is None:
-            q, P = self.predictor.orientnet_ekf(traj, q_scale=self.q_scale, r_scale=self.r_scale,
-                                                init_sigma=self.init_sigma)
-        else:
-            q, P = self._fuse(traj, *self.predictor.orientnet(traj), self.q_scale, self.r_scale)
+        q, P = self._fuse(traj, *self.predictor.orientnet(traj), self.q_scale, self.r_scale)
         return MethodOutput(q=q, cov=self.cov_scale * P)
 
     def _fuse(self, traj: Trajectory, q_net: np.ndarray, cov_net: np.ndarray, q_scale: float,

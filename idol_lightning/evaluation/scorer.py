@@ -41,6 +41,7 @@ from idol_lightning.metrics import (
     align_orientation,
     align_position,
     heading_offset,
+    orientation_errors,
 )
 
 # "none": predictions are in the ground truth's frame; "start": orientations aligned by the first
@@ -111,6 +112,29 @@ def _first(valid: np.ndarray) -> int:
     return int(np.argmax(valid))
 
 
+def align_to_truth(q_est: np.ndarray, q_gt: np.ndarray, valid: np.ndarray, align: str) -> np.ndarray:
+    """``q_est (N, 4)`` brought into the ground truth's frame by ``align`` (one of ``ALIGN_MODES``),
+    using the ``valid (N,)`` steps: the one place every orientation score aligns."""
+    if align == "none" or not valid.any():
+        return q_est
+    if align == "heading":
+        return align_heading(q_est, q_gt, valid)
+    return align_orientation(q_est, q_gt, at=_first(valid))
+
+
+def aligned_errors(traj: Trajectory, q: np.ndarray, align: str = "none") -> np.ndarray:
+    """Per-step angle error (rad) of ``q (N, 4)`` as the scorer computes it; NaN where not scored
+    (no finite ground truth, or outside ``traj.mask``)."""
+    valid = np.isfinite(traj.q_gt).all(axis=1)
+    if traj.mask is not None:
+        valid &= np.asarray(traj.mask, dtype=bool)
+    errors = np.full(len(traj), np.nan)
+    if valid.any():
+        q = align_to_truth(q, traj.q_gt, valid, align)
+        errors[valid] = orientation_errors(traj.q_gt[valid], q[valid]).numpy()
+    return errors
+
+
 def _t(x: np.ndarray) -> torch.Tensor:
     """A float64 (or bool) copy: trajectory arrays may be read-only views."""
     x = np.asarray(x)
@@ -124,11 +148,7 @@ def _score_one(traj: Trajectory, pred: Prediction, align: str, targets: list[_Sc
     info: dict = {"steps": len(traj), "coverage": float(inside.mean())}
     if pred.q is not None and traj.q_gt is not None:
         valid = base & np.isfinite(traj.q_gt).all(axis=1)
-        q_est = pred.q
-        if align == "heading" and valid.any():
-            q_est = align_heading(q_est, traj.q_gt, valid)
-        elif align != "none" and valid.any():
-            q_est = align_orientation(q_est, traj.q_gt, at=_first(valid))
+        q_est = align_to_truth(pred.q, traj.q_gt, valid, align)
         sigma = None if pred.sigma is None else _t(pred.sigma)
         for s in targets:
             s.update_orientation(_t(q_est), _t(traj.q_gt), _t(valid), sigma)

@@ -27,21 +27,17 @@ from typing import Optional
 
 import numpy as np
 
+from idol_lightning.filters.orientation_ekf import _quat_exp, _rotmat
 
+
+# numpy forms (the geometry module's take numpy through torch, which costs more than a whole filter
+# step here); exp and the rotation matrix are the paper EKF's fast-path helpers.
 def _quat_mul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     """Hamilton products of ``(B, 4)`` scalar-first quaternions."""
     pw, px, py, pz = p.T
     qw, qx, qy, qz = q.T
     return np.stack([pw * qw - px * qx - py * qy - pz * qz, pw * qx + px * qw + py * qz - pz * qy,
                      pw * qy - px * qz + py * qw + pz * qx, pw * qz + px * qy - py * qx + pz * qw], axis=-1)
-
-
-def _exp(v: np.ndarray) -> np.ndarray:
-    """``exp((0, v/2))``: the unit quaternion of rotation vector ``v (B, 3)`` (rad)."""
-    theta = np.linalg.norm(v, axis=-1, keepdims=True)
-    half = 0.5 * theta
-    scale = np.where(theta > 1e-12, np.sin(half) / np.maximum(theta, 1e-300), 0.5)
-    return np.concatenate([np.cos(half), scale * v], axis=-1)
 
 
 def _boxminus(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
@@ -52,13 +48,6 @@ def _boxminus(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
     norm_v = np.linalg.norm(e[:, 1:], axis=-1, keepdims=True)
     angle = 2.0 * np.arctan2(norm_v, e[:, :1])
     return e[:, 1:] * np.where(norm_v > 1e-300, angle / np.maximum(norm_v, 1e-300), 2.0)
-
-
-def _rotmat(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = q.T
-    return np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
-                     2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
-                     2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=-1).reshape(-1, 3, 3)
 
 
 class GyroBiasEKF:
@@ -118,7 +107,7 @@ class GyroBiasEKF:
         eye3, eye6 = np.eye(3), np.eye(6)
         for k in range(N):
             if k:
-                dq = _exp((gyr[:, k] - b) * dt[:, k, None])
+                dq = _quat_exp(0.5 * (gyr[:, k] - b) * dt[:, k, None])
                 x = _quat_mul(x, dq)
                 x /= np.linalg.norm(x, axis=-1, keepdims=True)
                 F = np.broadcast_to(eye6, (B, 6, 6)).copy()
@@ -131,7 +120,7 @@ class GyroBiasEKF:
                 K = K * use[:, k, None, None]
                 z = np.where(use[:, k, None], meas_q[:, k], x)
                 d = (K @ _boxminus(z, x)[..., None])[..., 0]
-                x = _quat_mul(x, _exp(d[:, :3]))
+                x = _quat_mul(x, _quat_exp(0.5 * d[:, :3]))
                 b = b + d[:, 3:]
                 P = P - K @ P[:, :3, :]
                 P = 0.5 * (P + P.transpose(0, 2, 1))

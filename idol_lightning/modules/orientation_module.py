@@ -59,7 +59,8 @@ class OrientationModule(L.LightningModule):
             net = OrientNet(**net_config)
         # Only plain values go into the checkpoint (it loads with torch's weights_only): the
         # network's own arguments, so load_from_checkpoint(path) needs no config, and no optimizer.
-        self.save_hyperparameters(logger=False, ignore=["net", "net_config", "optimizer", "scheduler"])
+        # Not init_from either: loading this run's checkpoint must not read the file it started from.
+        self.save_hyperparameters(logger=False, ignore=["net", "net_config", "optimizer", "scheduler", "init_from"])
         self.hparams["net_config"] = net.config
         self.optimizer_factory, self.scheduler_factory = optimizer, scheduler
         self.net = net
