@@ -74,3 +74,33 @@ def test_bad_inputs_raise_clear_errors():
         GyroBiasEKF(q_scale=-1.0)
     with pytest.raises(ValueError, match="meas_q must be"):
         GyroBiasEKF()(np.zeros((1, 5, 3)), np.zeros((1, 5)), np.zeros((1, 4, 4)), np.zeros((1, 5, 3, 3)))
+
+
+def test_the_gate_rides_out_a_heading_excursion_that_the_plain_update_follows():
+    """OrientNet-like outliers: 1.5 s of measurements 1.2 rad off in heading, with the usual σ."""
+    gyr, q_true, _ = _truth(3000, seed=7)
+    meas, R = _measurements(q_true, 0.05, np.random.default_rng(8))
+    burst = slice(2000, 2150)
+    meas[burst] = G.quat_mul(G.from_rotvec(np.array([0.0, 0.0, 1.2])), meas[burst])
+    run = lambda gate: GyroBiasEKF(q_scale=1e-7, gate=gate)(  # noqa: E731
+        gyr[None], np.full((1, 3000), DT), meas[None], R[None])[0][0]
+    worst = lambda q: G.angle_error(q_true[burst], q[burst]).max()  # noqa: E731
+    assert worst(run(None)) > 0.3
+    assert worst(run(16.27)) < 0.1
+    # Away from the burst the gate changes little: inliers are rarely beyond it.
+    calm = slice(500, 1900)
+    np.testing.assert_allclose(G.angle_error(q_true[calm], run(16.27)[calm]),
+                               G.angle_error(q_true[calm], run(None)[calm]), atol=0.02)
+
+
+def test_the_gate_still_follows_a_persistent_disagreement():
+    """A prior 1 rad off with an over-confident σ: a hard gate would reject every measurement."""
+    gyr, q_true, _ = _truth(3000, seed=9, bias=(0.0, 0.0, 0.0))
+    meas, R = _measurements(q_true, 0.05, np.random.default_rng(10))
+    meas0 = meas.copy()
+    meas0[0] = G.quat_mul(G.from_rotvec(np.array([0.0, 0.0, 1.0])), q_true[0])
+    q, _, _ = GyroBiasEKF(q_scale=1e-7, init_sigma=0.05, gate=16.27)(gyr[None], np.full((1, 3000), DT),
+                                                                     meas0[None], R[None])
+    err = G.angle_error(q_true, q[0])
+    assert err[1] > 0.5
+    assert err[-500:].max() < 0.05

@@ -243,10 +243,10 @@ def test_ekf_tuning_picks_the_grid_point_with_the_lowest_error_on_the_given_traj
 def test_gyro_bias_option_fuses_with_the_bias_state_ekf(checkpoint):
     """``gyro_bias`` swaps the paper's EKF for GyroBiasEKF on the same OrientNet outputs."""
     traj = synthetic_trajectory(seconds=6.0)
-    method = om.OrientNetEkfMethod(checkpoint, q_scale=1e-6, r_scale=3.0, gyro_bias={"bias_sigma": 0.05})
+    method = om.OrientNetEkfMethod(checkpoint, q_scale=1e-6, r_scale=3.0, gyro_bias={"bias_sigma": 0.05, "gate": 9.0})
     out = method(traj)
     q_net, cov_net = method.predictor.orientnet(traj)
-    q, P, _ = GyroBiasEKF(q_scale=1e-6, r_scale=3.0, bias_sigma=0.05)(
+    q, P, _ = GyroBiasEKF(q_scale=1e-6, r_scale=3.0, bias_sigma=0.05, gate=9.0)(
         traj.gyr[None], np.diff(traj.t, prepend=traj.t[0])[None], q_net[None], cov_net[None])
     np.testing.assert_allclose(out.q, q[0] / np.linalg.norm(q[0], axis=1, keepdims=True), atol=1e-12)
     np.testing.assert_allclose(out.cov, P[0], atol=1e-15)
@@ -256,6 +256,8 @@ def test_gyro_bias_option_fuses_with_the_bias_state_ekf(checkpoint):
         om.OrientNetEkfMethod(checkpoint, gyro_bias={"walk": 1.0})
     with pytest.raises(ValueError, match="bias_sigma must be finite and > 0"):
         om.OrientNetEkfMethod(checkpoint, gyro_bias={"bias_sigma": 0.0})
+    with pytest.raises(ValueError, match="gate must be finite and > 0"):
+        om.OrientNetEkfMethod(checkpoint, gyro_bias={"gate": 0.0})
 
 
 def test_brossard_loads_its_checkpoint_and_integrates_the_denoised_gyro_from_the_truth(traj, tmp_path):
@@ -309,7 +311,7 @@ def test_methods_config_composes_and_instantiates(checkpoint, caplog):
     both = om.instantiate_methods(cfg, {"orientnet": checkpoint, "brossard": "b.ckpt"})
     assert [m.name for m in both][-5:] == ["brossard", "orientnet", "orientnet_ekf", "orientnet_ekf_tuned",
                                            "orientnet_ekf_bias"]
-    assert learned["orientnet_ekf_bias"].gyro_bias == {"bias_walk": 1e-10, "bias_sigma": 0.02}
+    assert learned["orientnet_ekf_bias"].gyro_bias == {"bias_walk": 1e-10, "bias_sigma": 0.02, "gate": 16.27}
     assert learned["orientnet_ekf_tuned"].needs_tuning and not learned["orientnet_ekf"].needs_tuning
     with pytest.raises(ValueError, match="unknown checkpoint kinds"):
         om.instantiate_methods(cfg, {"ronin": "x"})

@@ -105,6 +105,12 @@ def test_table1_has_a_row_per_method_and_a_finite_column_per_building(table):
         assert (table / building / "table1.md").is_file()
         assert (table / building / "orientation_error_cdf.png").is_file()
     assert (table / "orientation_error_cdf.png").read_bytes()[:4] == b"\x89PNG"
+    diagnostics = json.loads((table / "orientnet_diagnostics.json").read_text())
+    assert list(diagnostics) == BUILDINGS
+    for building, d in diagnostics.items():  # the same test steps as Table 1's OrientNet row
+        assert d["rmse"] == pytest.approx(float(rows["orientnet"][building]), rel=1e-6)
+        assert all(math.isfinite(d[k]) and d[k] >= 0 for k in ("heading_rmse", "tilt_rmse", "rmse_reset"))
+    assert "| Spearman(σ, error) |" in (table / "orientnet_diagnostics.md").read_text()
 
 
 def test_cross_building_table(table):

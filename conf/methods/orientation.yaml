@@ -84,6 +84,7 @@ orientnet_ekf_bias:
   gyro_bias:
     bias_walk: 1.0e-10   # (rad/s)² per step
     bias_sigma: 0.02     # rad/s, prior σ per axis
+    gate: 16.27          # soft χ² gate on the innovation (χ²₃ 99.9 %): OrientNet's heading excursions
   tune:
     q_scale: [1.0e-6, 1.0e-7, 1.0e-8, 1.0e-9]
     r_scale: [1.0, 10.0, 100.0, 1000.0]

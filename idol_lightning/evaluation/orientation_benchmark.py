@@ -28,11 +28,15 @@ import numpy as np
 from idol_lightning.data.trajectory import Trajectory, TrajectoryMeta
 from idol_lightning.evaluation.figures import cdf_figure, error_over_time_figure, sigma_figure
 from idol_lightning.evaluation.orientation_methods import (
+    ORIENTNET,
     Checkpoints,
     MethodOutput,
     OrientationMethod,
+    checkpoint_map,
     instantiate_methods,
+    orientnet_predictor,
 )
+from idol_lightning.evaluation.orientnet_diagnostics import diagnose, write_diagnostics
 from idol_lightning.evaluation.predictions import prediction_path, write_prediction
 from idol_lightning.evaluation.scorer import ALL, aligned_errors, score, write_report
 from idol_lightning.metrics import SIGMA_LEVELS, error_stats
@@ -244,8 +248,10 @@ def table1(experiments: Sequence[tuple[str, Checkpoints, Sequence[Trajectory]]],
     checkpoint(s). Each building's run goes to ``out_dir/<label>/``; the combined ``table1.md`` /
     ``table1.csv`` (a column per building, then pooled over all buildings) and the pooled error CDF
     to ``out_dir``. ``validation`` (label → held-out training trajectories) tunes the methods that
-    need it (:func:`tune_methods`). Returns ``{"rows", "buildings": {label: run_orientation_benchmark
-    result}, "tables", "figures", "tuning_notes"}``.
+    need it (:func:`tune_methods`). Where a building has an OrientNet checkpoint, what its error is
+    made of goes to ``out_dir/orientnet_diagnostics.{md,json}``
+    (:mod:`~idol_lightning.evaluation.orientnet_diagnostics`). Returns ``{"rows", "buildings": {label:
+    run_orientation_benchmark result}, "tables", "figures", "tuning_notes", "diagnostics"}``.
     """
     if not experiments:
         raise ValueError("table1: no experiments")
@@ -253,10 +259,13 @@ def table1(experiments: Sequence[tuple[str, Checkpoints, Sequence[Trajectory]]],
     if len(set(labels)) != len(labels):
         raise ValueError(f"table1: building labels must be unique, got {labels}")
     out_dir = Path(out_dir)
-    runs, pooled, tuning_notes = {}, {}, []
+    runs, pooled, tuning_notes, diagnostics = {}, {}, [], {}
     for label, checkpoints, trajectories in experiments:
         methods, tuned = tune_methods(instantiate_methods(methods_cfg, checkpoints),
                                       (validation or {}).get(label), label, out_dir / label)
+        orientnet = checkpoint_map(checkpoints).get(ORIENTNET)
+        if orientnet and any(t.q_gt is not None for t in trajectories):
+            diagnostics[label] = diagnose(orientnet_predictor(orientnet), trajectories)
         tuning_notes += tuned
         runs[label] = run_orientation_benchmark(trajectories, methods, out_dir / label,
                                                 group_by=lambda meta, label=label: label, notes=[*tuned, *notes])
@@ -281,4 +290,7 @@ def table1(experiments: Sequence[tuple[str, Checkpoints, Sequence[Trajectory]]],
                      if len(parts) == len(labels)}
     figures = {"cdf": cdf_figure(pooled_errors, out_dir / "orientation_error_cdf.png",
                                  title="Orientation error CDF, all buildings")} if pooled_errors else {}
-    return {"rows": rows, "buildings": runs, "tables": tables, "figures": figures, "tuning_notes": tuning_notes}
+    if diagnostics:
+        tables.update({f"diagnostics_{k}": v for k, v in write_diagnostics(diagnostics, out_dir).items()})
+    return {"rows": rows, "buildings": runs, "tables": tables, "figures": figures, "tuning_notes": tuning_notes,
+            "diagnostics": diagnostics}

@@ -142,7 +142,8 @@ def _need_ground_truth(traj: Trajectory) -> Optional[str]:
 
 
 @functools.lru_cache(maxsize=4)
-def _orientnet_predictor(checkpoint: str):
+def orientnet_predictor(checkpoint: str):
+    """The ``OrientationPredictor`` of an OrientNet checkpoint, loaded once and shared."""
     from idol_lightning.inference import OrientationPredictor
 
     return OrientationPredictor.from_checkpoint(checkpoint)
@@ -238,7 +239,7 @@ class ClassicalMethod(OrientationMethod):
                 return own
             if self.checkpoint is None:
                 return whole_trajectory_calibration(traj)
-        return _orientnet_predictor(self.checkpoint).calibration_for(traj)
+        return orientnet_predictor(self.checkpoint).calibration_for(traj)
 
     def magnetometer(self, traj: Trajectory) -> np.ndarray:
         """The field the filter gets, ``(N, 3)`` µT."""
@@ -287,7 +288,7 @@ class OrientNetMethod(OrientationMethod):
     @property
     def predictor(self):
         """The loaded checkpoint (``OrientationPredictor``), shared by methods on the same file."""
-        return _orientnet_predictor(self.checkpoint)
+        return orientnet_predictor(self.checkpoint)
 
     def estimate(self, traj: Trajectory) -> MethodOutput:
         q, cov = self.predictor.orientnet(traj)
@@ -303,8 +304,9 @@ class OrientNetEkfMethod(OrientNetMethod):
     split's validation part) before the method runs: the paper set its ``Q`` "based on
     experimentation with our training data", and this makes that experiment a reproducible step.
     ``gyro_bias`` (beyond the paper): fuse with :class:`~idol_lightning.filters.gyro_bias_ekf.GyroBiasEKF`,
-    the same EKF with the gyro bias as three more states; a mapping of its ``bias_walk`` and
-    ``bias_sigma`` (``{}`` for their defaults), or None for the paper's filter.
+    the same EKF with the gyro bias as three more states; a mapping of its ``bias_walk``,
+    ``bias_sigma`` and ``gate`` (its soft χ² outlier gate; ``{}`` for their defaults), or None for
+    the paper's filter.
     ``calibrate_sigma`` (with ``tune``): :meth:`tune_on` also fits one factor ``c²`` on the state
     covariance, the mean of ``e² / tr P`` over the steps of the same trajectories (the maximum
     likelihood scale when ``|δ|² / tr(c² P)`` should average 1, as for a Gaussian error; per-step
@@ -327,9 +329,10 @@ class OrientNetEkfMethod(OrientNetMethod):
         self.q_scale, self.r_scale, self.init_sigma = float(q_scale), float(r_scale), float(init_sigma)
         self.gyro_bias = None if gyro_bias is None else dict(gyro_bias)
         if self.gyro_bias is not None:
-            unknown = sorted(set(self.gyro_bias) - {"bias_walk", "bias_sigma"})
+            unknown = sorted(set(self.gyro_bias) - {"bias_walk", "bias_sigma", "gate"})
             if unknown:
-                raise ValueError(f"OrientNetEkfMethod: gyro_bias has unknown keys {unknown} (use bias_walk, bias_sigma)")
+                raise ValueError(f"OrientNetEkfMethod: gyro_bias has unknown keys {unknown} "
+                                 f"(use bias_walk, bias_sigma, gate)")
             GyroBiasEKF(**self.gyro_bias)  # bad values fail here, at construction
         self.grid: Optional[dict[str, list[float]]] = None
         if tune is not None:
@@ -443,7 +446,7 @@ class BrossardMethod(OrientationMethod):
 Checkpoints = Union[None, str, Path, Mapping[str, Union[str, Path]]]
 
 
-def _checkpoint_map(checkpoints: Checkpoints) -> dict[str, str]:
+def checkpoint_map(checkpoints: Checkpoints) -> dict[str, str]:
     """``{kind: path}``; a bare path is the OrientNet checkpoint."""
     if checkpoints is None:
         return {}
@@ -464,7 +467,7 @@ def instantiate_methods(cfg: Mapping[str, Any], checkpoints: Checkpoints = None)
     with a logged note when none is available; the classical filters' ``"auto"`` calibration falls
     back to the OrientNet checkpoint when it is given.
     """
-    available = _checkpoint_map(checkpoints)
+    available = checkpoint_map(checkpoints)
     methods: list[OrientationMethod] = []
     for key, node in cfg.items():
         if "_target_" not in node:

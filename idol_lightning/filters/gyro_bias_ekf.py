@@ -16,6 +16,15 @@ Error state ``δ = [δθ, δb]`` (rad in the device frame, rad/s), ``x_true = x 
     update    H = [I₃, 0],  S = P_θθ + r_scale·R_k,  K = P Hᵀ S⁻¹
               [δθ, δb] = K (q_k ⊟ x),  x ← x ⊞ δθ,  b ← b + δb,  P ← (I − K H) P (symmetrised)
 
+Outlier gate (``gate``, optional): OrientNet's errors are heavy-tailed (heading excursions of up to
+a radian for a second or two where the building's field is distorted), which a Gaussian update
+follows. With ``gate = g``, a measurement whose innovation ``ν = q_k ⊟ x`` lies at a squared
+Mahalanobis distance ``d² = νᵀ S⁻¹ ν > g`` gets its covariance inflated, ``R_k ← (d²/g)·R_k``, before
+the gain is computed: a soft χ² gate (``g = 16.27`` is χ²₃'s 99.9 % quantile). An outlier then
+pulls the state about as far as a measurement at the gate would, and a persistent disagreement
+(a wrong start) is still followed, slowly, so the filter cannot lock itself out the way a hard
+gate that drops measurements can.
+
 At ``k = 0`` the prior ``(q_0 measured, b = 0)``, ``P0 = diag(init_sigma²·I₃, bias_sigma²·I₃)`` is
 updated with measurement 0. Batched over trajectories on numpy float64, no gradient: it is an
 evaluation-time filter (the paper's EKF is the one that also runs inside training).
@@ -59,21 +68,24 @@ class GyroBiasEKF:
         bias_sigma: prior σ of each bias component, rad/s (a phone gyro's turn-on bias: ~0.01–0.03).
         r_scale: factor on every measurement covariance.
         init_sigma: prior σ of the orientation about the first measurement, rad.
+        gate: soft χ² gate on the innovation's squared Mahalanobis distance (see the module doc),
+            or None for the plain Gaussian update.
     """
 
     def __init__(self, q_scale: float = 1e-7, bias_walk: float = 1e-10, bias_sigma: float = 0.02,
-                 r_scale: float = 1.0, init_sigma: float = 1.0) -> None:
+                 r_scale: float = 1.0, init_sigma: float = 1.0, gate: Optional[float] = None) -> None:
         for name, value, positive in (("q_scale", q_scale, False), ("bias_walk", bias_walk, False),
                                       ("bias_sigma", bias_sigma, True), ("r_scale", r_scale, True),
-                                      ("init_sigma", init_sigma, True)):
+                                      ("init_sigma", init_sigma, True), ("gate", 1.0 if gate is None else gate, True)):
             if not (math.isfinite(value) and (value > 0 if positive else value >= 0)):
                 raise ValueError(f"GyroBiasEKF: {name} must be finite and {'> 0' if positive else '>= 0'}, got {value}")
         self.q_scale, self.bias_walk, self.bias_sigma = float(q_scale), float(bias_walk), float(bias_sigma)
         self.r_scale, self.init_sigma = float(r_scale), float(init_sigma)
+        self.gate = None if gate is None else float(gate)
 
     def __repr__(self) -> str:
         return (f"GyroBiasEKF(q_scale={self.q_scale:g}, bias_walk={self.bias_walk:g}, bias_sigma={self.bias_sigma:g}, "
-                f"r_scale={self.r_scale:g}, init_sigma={self.init_sigma:g})")
+                f"r_scale={self.r_scale:g}, init_sigma={self.init_sigma:g}, gate={self.gate})")
 
     def __call__(self, gyr: np.ndarray, dt: np.ndarray, meas_q: np.ndarray, meas_R: np.ndarray,
                  update_mask: Optional[np.ndarray] = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -115,11 +127,16 @@ class GyroBiasEKF:
                 F[:, :3, 3:] = -dt[:, k, None, None] * eye3
                 P = F @ P @ F.transpose(0, 2, 1) + Q
             if use[:, k].any():
-                S = P[:, :3, :3] + self.r_scale * np.where(use[:, k, None, None], meas_R[:, k], eye3)
+                R = self.r_scale * np.where(use[:, k, None, None], meas_R[:, k], eye3)
+                z = np.where(use[:, k, None], meas_q[:, k], x)
+                innovation = _boxminus(z, x)[..., None]
+                S = P[:, :3, :3] + R
+                if self.gate is not None:
+                    d2 = (innovation.transpose(0, 2, 1) @ np.linalg.solve(S, innovation))[:, 0, 0]
+                    S = P[:, :3, :3] + np.maximum(d2 / self.gate, 1.0)[:, None, None] * R
                 K = np.linalg.solve(S, P[:, :3, :]).transpose(0, 2, 1)  # (B, 6, 3) = P Hᵀ S⁻¹
                 K = K * use[:, k, None, None]
-                z = np.where(use[:, k, None], meas_q[:, k], x)
-                d = (K @ _boxminus(z, x)[..., None])[..., 0]
+                d = (K @ innovation)[..., 0]
                 x = _quat_mul(x, _quat_exp(0.5 * d[:, :3]))
                 b = b + d[:, 3:]
                 P = P - K @ P[:, :3, :]
