@@ -105,6 +105,11 @@ def test_table1_has_a_row_per_method_and_a_finite_column_per_building(table):
         assert (table / building / "table1.md").is_file()
         assert (table / building / "orientation_error_cdf.png").is_file()
     assert (table / "orientation_error_cdf.png").read_bytes()[:4] == b"\x89PNG"
+    common = _read_csv(table / "table1_heading_aligned.csv")  # the same alignment for every method
+    assert list(common) == ALL_METHODS
+    for building in BUILDINGS:
+        assert float(common["api"][building]) == pytest.approx(float(rows["api"][building]))  # api: heading in both
+        assert float(common["orientnet"][building]) != pytest.approx(float(rows["orientnet"][building]))
     diagnostics = json.loads((table / "orientnet_diagnostics.json").read_text())
     assert list(diagnostics) == BUILDINGS
     for building, d in diagnostics.items():  # the same test steps as Table 1's OrientNet row

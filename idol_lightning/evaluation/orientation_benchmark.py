@@ -43,6 +43,10 @@ from idol_lightning.metrics import SIGMA_LEVELS, error_stats
 
 log = logging.getLogger(__name__)
 
+# The alignment every method is also scored with (``table1_heading_aligned``): one heading offset per
+# trajectory, what the API and the classical filters need for their arbitrary reference heading.
+COMMON_ALIGN = "heading"
+
 _SHARE_KEYS = tuple(f"within_{k:g}sigma" for k in SIGMA_LEVELS)
 
 
@@ -92,7 +96,8 @@ _FIXED_COLUMNS = [(ALL, "all"), ("mean", "mean"), ("median", "median")] + [
 
 
 def write_table(rows: Mapping[str, Mapping[str, float]], groups: Sequence[str], out_dir: Path,
-                notes: Sequence[str] = (), stem: str = "table1") -> dict[str, Path]:
+                notes: Sequence[str] = (), stem: str = "table1",
+                title: str = "Table 1: orientation error (rad)") -> dict[str, Path]:
     """Write ``<stem>.md`` and ``<stem>.csv``: one row per method, RMSE per group then the pooled columns.
 
     Missing values are ``–`` (markdown) / empty (CSV). Share columns appear only if a row has them.
@@ -106,7 +111,7 @@ def write_table(rows: Mapping[str, Mapping[str, float]], groups: Sequence[str], 
         value = row.get(key)
         return None if value is None or not math.isfinite(value) else fmt(value)
 
-    md = ["# Table 1: orientation error (rad)", "",
+    md = [f"# {title}", "",
           "RMSE per group and over all steps, mean and median angle error; ≤kσ: share of steps within "
           "k predicted σ = √tr P.", "",
           "| method | " + " | ".join(h for _, h in columns) + " |",
@@ -142,7 +147,9 @@ def run_orientation_benchmark(trajectories: Sequence[Trajectory], methods: Seque
     a dataset's attribution). A method that cannot run on every trajectory (e.g. ``api`` without
     ``q_api``) is skipped with a logged note. Returns ``{"rows": {method: row}, "groups": [...],
     "scores": {method: MethodScores}, "results": {method: scorer result}, "seconds": {method: s},
-    "skipped": {method: reason}, "tables": {"markdown", "csv": path}, "figures": {name: path}}``.
+    "skipped": {method: reason}, "tables": {"markdown", "csv": path}, "figures": {name: path},
+    "common_scores": {method: MethodScores}}``; ``common_scores`` score every method with the same
+    ``COMMON_ALIGN`` (a fairness check on the per-method alignment of the main table).
     """
     if not trajectories:
         raise ValueError("run_orientation_benchmark: no trajectories")
@@ -157,7 +164,7 @@ def run_orientation_benchmark(trajectories: Sequence[Trajectory], methods: Seque
         raise ValueError(f"run_orientation_benchmark: example trajectory {example!r} is not among {names[:5]}...")
     example_traj = trajectories[names.index(example)]
 
-    rows, scores, results, seconds, skipped = {}, {}, {}, {}, {}
+    rows, scores, common_scores, results, seconds, skipped = {}, {}, {}, {}, {}, {}
     example_out: dict[str, tuple[OrientationMethod, MethodOutput]] = {}
     for method in methods:
         reasons = [(t.meta.name, r) for t in trajectories if (r := method.unavailable(t)) is not None]
@@ -176,6 +183,8 @@ def run_orientation_benchmark(trajectories: Sequence[Trajectory], methods: Seque
         results[method.name] = score(trajectories, pred_dir, align=method.align)
         write_report(results[method.name], out_dir / "scores" / method.name)
         scores[method.name] = _method_scores(results[method.name], trajectories, group_by)
+        common = results[method.name] if method.align == COMMON_ALIGN else score(trajectories, pred_dir, align=COMMON_ALIGN)
+        common_scores[method.name] = _method_scores(common, trajectories, group_by)
         rows[method.name] = scores[method.name].row()
         log.info("method %s: orientation RMSE %.4f rad (%.1f s)", method.name, rows[method.name][ALL],
                  seconds[method.name])
@@ -188,7 +197,7 @@ def run_orientation_benchmark(trajectories: Sequence[Trajectory], methods: Seque
     tables = write_table(rows, groups, out_dir, all_notes)
     figures = _figures(out_dir, scores, example_traj, example_out)
     return {"rows": rows, "groups": groups, "scores": scores, "results": results, "seconds": seconds,
-            "skipped": skipped, "tables": tables, "figures": figures}
+            "skipped": skipped, "tables": tables, "figures": figures, "common_scores": common_scores}
 
 
 def _figures(out_dir: Path, scores: Mapping[str, MethodScores], traj: Trajectory,
@@ -238,6 +247,23 @@ def tune_methods(methods: Sequence[OrientationMethod], validation: Optional[Sequ
     return ready, notes
 
 
+def _pooled_rows(pooled: Mapping[str, Sequence[tuple[str, MethodScores]]], labels: Sequence[str]) -> dict[str, dict]:
+    """A table row per method from its ``(building label, scores)`` parts: the buildings' RMSE, then
+    the pooled columns (only over the same buildings for every method)."""
+    rows = {}
+    for name, parts in pooled.items():
+        combined = MethodScores(errors=np.sort(np.concatenate([s.errors for _, s in parts])))
+        for label, s in parts:
+            combined.add(label, s.sum_sq[label], s.steps[label])
+        if all(s.within is not None for _, s in parts):
+            combined.within = np.sum([s.within for _, s in parts], axis=0)
+        row = combined.row()
+        if len(parts) < len(labels):
+            row = {k: v for k, v in row.items() if k in labels}
+        rows[name] = row
+    return rows
+
+
 def table1(experiments: Sequence[tuple[str, Checkpoints, Sequence[Trajectory]]], methods_cfg: Mapping[str, Any],
            out_dir: Path, notes: Sequence[str] = (),
            validation: Optional[Mapping[str, Sequence[Trajectory]]] = None) -> dict[str, Any]:
@@ -271,21 +297,19 @@ def table1(experiments: Sequence[tuple[str, Checkpoints, Sequence[Trajectory]]],
                                                 group_by=lambda meta, label=label: label, notes=[*tuned, *notes])
         for name, s in runs[label]["scores"].items():
             pooled.setdefault(name, []).append((label, s))
-    rows = {}
-    for name, parts in pooled.items():
-        combined = MethodScores(errors=np.sort(np.concatenate([s.errors for _, s in parts])))
-        for label, s in parts:
-            combined.add(label, s.sum_sq[label], s.steps[label])
-        if all(s.within is not None for _, s in parts):
-            combined.within = np.sum([s.within for _, s in parts], axis=0)
-        row = combined.row()
-        if len(parts) < len(labels):  # pooled columns only over the same buildings for every method
-            row = {k: v for k, v in row.items() if k in labels}
-        rows[name] = row
+    rows = _pooled_rows(pooled, labels)
+    common_rows = _pooled_rows({name: [(label, r["common_scores"][name]) for label, r in runs.items()
+                                       if name in r["common_scores"]] for name in pooled}, labels)
     skipped = [f"{name} in {label}" for label, r in runs.items() for name in methods_cfg if name not in r["rows"]]
     all_notes = [f"One experiment per building (trained and tested in it): {', '.join(labels)}.",
                  *([f"Skipped: {', '.join(skipped)}."] if skipped else []), *tuning_notes, *notes]
     tables = write_table(rows, labels, out_dir, all_notes)
+    common = write_table(common_rows, labels, out_dir, stem="table1_heading_aligned",
+                         title="Table 1, every method aligned by heading: orientation error (rad)", notes=[
+        f"Every method scored with the same alignment ({COMMON_ALIGN}: one heading offset per trajectory removed), "
+        f"a check on table1.md, where each method has its own (OrientNet and its EKFs none: they estimate the "
+        f"heading in the building's frame)."])
+    tables.update({f"heading_aligned_{k}": v for k, v in common.items()})
     pooled_errors = {name: np.concatenate([s.errors for _, s in parts]) for name, parts in pooled.items()
                      if len(parts) == len(labels)}
     figures = {"cdf": cdf_figure(pooled_errors, out_dir / "orientation_error_cdf.png",
