@@ -274,7 +274,7 @@ def table1(experiments: Sequence[tuple[str, Checkpoints, Sequence[Trajectory]]],
     checkpoint(s). Each building's run goes to ``out_dir/<label>/``; the combined ``table1.md`` /
     ``table1.csv`` (a column per building, then pooled over all buildings) and the pooled error CDF
     to ``out_dir``. ``validation`` (label → held-out training trajectories) tunes the methods that
-    need it (:func:`tune_methods`). Where a building has an OrientNet checkpoint, what its error is
+    need it (:func:`tune_methods`). Where a building's OrientNet methods run, what the network's error is
     made of goes to ``out_dir/orientnet_diagnostics.{md,json}``
     (:mod:`~idol_lightning.evaluation.orientnet_diagnostics`). Returns ``{"rows", "buildings": {label:
     run_orientation_benchmark result}, "tables", "figures", "tuning_notes", "diagnostics"}``.
@@ -290,7 +290,8 @@ def table1(experiments: Sequence[tuple[str, Checkpoints, Sequence[Trajectory]]],
         methods, tuned = tune_methods(instantiate_methods(methods_cfg, checkpoints),
                                       (validation or {}).get(label), label, out_dir / label)
         orientnet = checkpoint_map(checkpoints).get(ORIENTNET)
-        if orientnet and any(t.q_gt is not None for t in trajectories):
+        runs_orientnet = any(m.needs_checkpoint == ORIENTNET for m in methods)
+        if orientnet and runs_orientnet and any(t.q_gt is not None for t in trajectories):
             diagnostics[label] = diagnose(orientnet_predictor(orientnet), trajectories)
         tuning_notes += tuned
         runs[label] = run_orientation_benchmark(trajectories, methods, out_dir / label,

@@ -28,7 +28,6 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import numpy as np
-import torch
 from scipy.stats import spearmanr
 
 from idol_lightning.data.trajectory import Trajectory
@@ -44,21 +43,16 @@ def _wrap(angle: np.ndarray) -> np.ndarray:
     return (angle + np.pi) % (2 * np.pi) - np.pi
 
 
-def _rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    return quat_rotate(torch.from_numpy(np.ascontiguousarray(q)), torch.from_numpy(np.broadcast_to(v, (len(q), 3)).copy())).numpy()
-
-
 def heading_error(q_est: np.ndarray, q_gt: np.ndarray) -> np.ndarray:
     """Heading part (rad, about the world vertical) of the world-frame error ``q_est ⊗ q_gt⁻¹``."""
-    d = quat_mul(torch.from_numpy(q_est), quat_conj(torch.from_numpy(q_gt)))
-    return yaw_of(d).numpy()
+    return yaw_of(quat_mul(q_est, quat_conj(q_gt)))
 
 
 def tilt_error(q_est: np.ndarray, q_gt: np.ndarray) -> np.ndarray:
     """Angle (rad) between the world vertical seen in the device frame by ``q_est`` and by ``q_gt``."""
-    up_est = _rotate(q_est * np.array([1.0, -1.0, -1.0, -1.0]), _UP)
-    up_gt = _rotate(q_gt * np.array([1.0, -1.0, -1.0, -1.0]), _UP)
-    return np.arccos(np.clip(np.einsum("ij,ij->i", up_est, up_gt), -1.0, 1.0))
+    up = np.broadcast_to(_UP, (len(q_gt), 3))
+    cos = np.einsum("ij,ij->i", quat_rotate(quat_conj(q_est), up), quat_rotate(quat_conj(q_gt), up))
+    return np.arccos(np.clip(cos, -1.0, 1.0))
 
 
 def windowed_orientnet(predictor: OrientationPredictor, traj: Trajectory, window: int) -> np.ndarray:
@@ -107,7 +101,7 @@ def diagnose(predictor: OrientationPredictor, trajectories: Sequence[Trajectory]
         parts["tilt"].append(tilt_error(q, q_gt)[valid])
         parts["sigma"].append(np.sqrt(np.trace(cov, axis1=1, axis2=2))[valid])
         mag = np.asarray(predictor.calibration_for(traj).apply(traj.mag))
-        field = _rotate(q_gt, mag)
+        field = quat_rotate(q_gt, mag)
         parts["field"].append(np.arctan2(field[:, 1], field[:, 0])[valid])
     v = {k: np.concatenate(p) for k, p in parts.items()}
     north = math.atan2(np.mean(np.sin(v["field"])), np.mean(np.cos(v["field"])))
