@@ -5,7 +5,8 @@ the reader, OrientNet over a padded batch (on 1 and on ``--threads`` torch threa
 used for the rest), the orientation EKF (fast path, and the differentiable reference path for
 comparison), OrientNet + EKF batched and one trajectory at a time, streaming OrientNet + EKF at
 batch 1 on one thread in 1 s chunks, the streaming full pipeline (OrientNet + EKF + position net,
-``PipelineStream``) likewise, the position net's training step through Lightning against a bare-torch
+``PipelineStream``) likewise (networks in ONNX Runtime, the streams' default, and once in torch for
+comparison), the position net's training step through Lightning against a bare-torch
 loop (sequence lengths 100 and 2000, batch 64, one thread), the learned position baselines' inference
 (IONet, RoNIN-LSTM / TCN / ResNet, TLIO's network) and TLIO's filter per IMU sample, and the scorer. The sections after the
 reader use the first ``--seconds`` of up to 64 trajectories. The networks are untrained ones of the
@@ -49,6 +50,7 @@ from idol_lightning.models.orientnet import OrientNet
 from idol_lightning.models.position_net import PositionNet
 from idol_lightning.modules.orientation_module import OrientationModule
 from idol_lightning.modules.position_module import PositionModule, masked_window_mse
+from idol_lightning.onnx_inference import BACKENDS
 
 RATE_HZ = 100.0
 # The targets and their reasons: docs/benchmarks.md.
@@ -205,7 +207,7 @@ def bench_streaming(predictor: OrientationPredictor, traj: Trajectory, seconds: 
     state = [None]
 
     def network_only(piece: Trajectory) -> None:
-        _, _, state[0] = predictor.network([predictor.inputs(piece)], state[0])
+        _, _, state[0] = predictor.onnx()(predictor.inputs(piece), state[0])
 
     net_wall, net_cpu = per_chunk_ms(network_only)
     where = f"batch 1, 1 thread, {len(wall)} chunks of {chunk} samples"
@@ -231,14 +233,14 @@ def bench_streaming_pipeline(predictor: OrientationPredictor, traj: Trajectory, 
     chunks = [traj.slice(start, start + chunk) for start in range(0, n, chunk)]
     torch.manual_seed(0)
     rows = []
-    for window in STREAM_WINDOWS:
+    for window, backend in [(w, BACKENDS[0]) for w in STREAM_WINDOWS] + [(STREAM_WINDOWS[0], "torch")]:
         position = PositionPredictor(PositionModule(net=PositionNet(), test_window=window))
         pipeline = PipelinePredictor(predictor, position)
-        warm = pipeline.stream()
+        warm = pipeline.stream(backend=backend)
         for piece in chunks[:3]:
             warm.push(piece)
         warm.flush()
-        stream = pipeline.stream()
+        stream = pipeline.stream(backend=backend)
         wall, cpu = [], []
         for step in [functools.partial(stream.push, piece) for piece in chunks] + [stream.flush]:
             w, c = time.perf_counter(), time.thread_time()
@@ -246,7 +248,7 @@ def bench_streaming_pipeline(predictor: OrientationPredictor, traj: Trajectory, 
             wall.append(time.perf_counter() - w)
             cpu.append(time.thread_time() - c)
         data = n / RATE_HZ
-        where = f"window {window} samples, batch 1, 1 thread, {len(chunks)} chunks of {chunk} samples"
+        where = f"{backend}, window {window} samples, batch 1, 1 thread, {len(chunks)} chunks of {chunk} samples"
         unit = "ms per 1 s of data"
         rows += [
             Row("streaming full pipeline", f"{where}: mean", 1e3 * sum(wall) / data, unit, STREAMING_TARGET_MS,

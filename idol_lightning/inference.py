@@ -17,6 +17,10 @@ is :class:`PipelinePredictor`, built from an OrientNet and a position checkpoint
 checkpoint, :meth:`PipelinePredictor.from_joint_checkpoint`): whole trajectories
 (:meth:`PipelinePredictor.predict`) or chunk by chunk (:class:`PipelineStream`), with the same results
 to float rounding. :class:`PositionPredictor` is the position net alone.
+
+Streams run their networks in ONNX Runtime by default (``backend="onnxruntime"``,
+:mod:`~idol_lightning.onnx_inference`: exported on the first stream of a predictor, a few seconds);
+``backend="torch"`` runs the torch modules. Both give the same outputs to float32 rounding.
 """
 from __future__ import annotations
 
@@ -37,6 +41,7 @@ from idol_lightning.models.position_net import chain_windows
 from idol_lightning.modules.joint_module import JointModule
 from idol_lightning.modules.orientation_module import OrientationModule
 from idol_lightning.modules.position_base import PositionTaskModule, load_position_module
+from idol_lightning.onnx_inference import BACKENDS, OnnxOrientNet, OnnxRelativePositions, check_backend
 
 DATAMODULE_STATE_KEY = "OrientationDataModule"
 JOINT_DATAMODULE_STATE_KEY = "JointDataModule"  # a joint checkpoint's calibrations (JointDataModule's state)
@@ -55,6 +60,7 @@ class OrientationPredictor:
         self.module = module.eval()
         self.calibrations = calibrations
         self.recording = recording
+        self._onnx: Optional[OnnxOrientNet] = None
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, map_location: str = "cpu") -> "OrientationPredictor":
@@ -153,9 +159,15 @@ class OrientationPredictor:
         return results
 
     def stream(self, q_scale: float = 0.005, calibration: Optional[MagCalibration] = None,
-               r_scale: float = 1.0, init_sigma: float = 1.0) -> "OrientationStream":
-        """A :class:`OrientationStream` for one live recording."""
-        return OrientationStream(self, q_scale, calibration, r_scale, init_sigma)
+               r_scale: float = 1.0, init_sigma: float = 1.0, backend: str = BACKENDS[0]) -> "OrientationStream":
+        """A :class:`OrientationStream` for one live recording; ``backend``: ``onnxruntime`` or ``torch``."""
+        return OrientationStream(self, q_scale, calibration, r_scale, init_sigma, backend)
+
+    def onnx(self) -> OnnxOrientNet:
+        """OrientNet in ONNX Runtime at batch 1 (exported on the first call, then kept)."""
+        if self._onnx is None:
+            self._onnx = OnnxOrientNet(self.module.net)
+        return self._onnx
 
     @torch.no_grad()
     def _orientnet_ekf_batch(self, trajectories: Sequence[Trajectory], q_scale: float,
@@ -187,13 +199,16 @@ class OrientationStream:
 
     The LSTM state and the EKF state are carried from chunk to chunk, so the concatenated outputs
     equal :meth:`OrientationPredictor.orientnet_ekf` on the whole recording. The calibration is the
-    given one, else the first chunk's building's.
+    given one, else the first chunk's building's. ``backend``: the network in ONNX Runtime
+    (``onnxruntime``) or torch (``torch``).
     """
 
     def __init__(self, predictor: OrientationPredictor, q_scale: float = 0.005,
-                 calibration: Optional[MagCalibration] = None, r_scale: float = 1.0, init_sigma: float = 1.0) -> None:
+                 calibration: Optional[MagCalibration] = None, r_scale: float = 1.0, init_sigma: float = 1.0,
+                 backend: str = BACKENDS[0]) -> None:
         self.predictor = predictor
         self.calibration = calibration
+        self.network = predictor.onnx() if check_backend(backend) == "onnxruntime" else self._torch_network
         self.ekf = OrientationEKF(q_scale=q_scale, r_scale=r_scale, init_sigma=init_sigma)
         self._lstm_state = None
         self._x: Optional[torch.Tensor] = None  # (1, 4) EKF orientation at the last sample
@@ -207,8 +222,8 @@ class OrientationStream:
             raise ValueError(f"{chunk.meta.source}: chunk starts at t = {chunk.t[0]} s, not after the "
                              f"previous chunk's last sample ({self._t_last} s)")
         self.calibration = self.calibration or self.predictor.calibration_for(chunk)
-        q_net, cov_net, self._lstm_state = self.predictor.network(
-            [self.predictor.inputs(chunk, self.calibration)], self._lstm_state)
+        q_net, cov_net, self._lstm_state = self.network(self.predictor.inputs(chunk, self.calibration),
+                                                        self._lstm_state)
         gyr = torch.from_numpy(np.asarray(chunk.gyr, dtype=np.float64))[None]
         dt = torch.from_numpy(np.diff(chunk.t, prepend=chunk.t[0] if self._x is None else self._t_last))[None]
         if self._x is None:
@@ -224,6 +239,9 @@ class OrientationStream:
             q, P = q[:, 1:], P[:, 1:]
         self._x, self._P, self._t_last = q[:, -1], P[:, -1], float(chunk.t[-1])
         return q[0].numpy(), P[0].numpy()
+
+    def _torch_network(self, inputs: np.ndarray, state):
+        return self.predictor.network([inputs], state)
 
 
 def _dt(t: np.ndarray, t_previous: Optional[float] = None) -> torch.Tensor:
@@ -249,12 +267,23 @@ class PositionPredictor:
                 raise ValueError(f"PositionPredictor: {type(module).__name__} has no test window to override")
             module.hparams.test_window = int(window)
         self.window = module.hparams.get("test_window")
+        self._onnx: Optional[OnnxRelativePositions] = None
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, window: Optional[int] = None,
                         map_location: str = "cpu") -> "PositionPredictor":
         """From a position checkpoint of any position module, or a joint one (its jointly fine-tuned position net)."""
         return cls(load_position_module(str(path), map_location), window)
+
+    @torch.no_grad()
+    def relative_positions(self, x: torch.Tensor, dt: torch.Tensor, backend: str = BACKENDS[0]) -> torch.Tensor:
+        """The position net's window-relative positions ``(B, T, 2)`` m of world-frame windows
+        ``x (B, T, 6)`` with ``dt (B, T)`` s, in ONNX Runtime (exported on the first call) or torch."""
+        if check_backend(backend) == "torch":
+            return self.module.net.relative_positions(x, dt)
+        if self._onnx is None:
+            self._onnx = OnnxRelativePositions(self.module.net, x.shape[-1])
+        return self._onnx(x, dt)
 
     @torch.no_grad()
     def positions(self, traj: Trajectory, q: np.ndarray, start_xy: Sequence[float] = (0.0, 0.0),
@@ -329,10 +358,11 @@ class PipelinePredictor:
         q, P = self.orientation.orientnet_ekf(traj, self.q_scale, calibration, self.r_scale, self.init_sigma)
         return PipelineOutput(q, P, self.position.positions(traj, q, start_xy), np.asarray(traj.t), 0)
 
-    def stream(self, start_xy: Sequence[float] = (0.0, 0.0),
-               calibration: Optional[MagCalibration] = None) -> "PipelineStream":
-        """A :class:`PipelineStream` for one live recording starting at ``start_xy`` m."""
-        return PipelineStream(self, start_xy, calibration)
+    def stream(self, start_xy: Sequence[float] = (0.0, 0.0), calibration: Optional[MagCalibration] = None,
+               backend: str = BACKENDS[0]) -> "PipelineStream":
+        """A :class:`PipelineStream` for one live recording starting at ``start_xy`` m; ``backend``:
+        the networks in ONNX Runtime (``onnxruntime``) or torch (``torch``)."""
+        return PipelineStream(self, start_xy, calibration, backend)
 
 
 class PipelineStream:
@@ -355,12 +385,13 @@ class PipelineStream:
     """
 
     def __init__(self, pipeline: PipelinePredictor, start_xy: Sequence[float] = (0.0, 0.0),
-                 calibration: Optional[MagCalibration] = None) -> None:
+                 calibration: Optional[MagCalibration] = None, backend: str = BACKENDS[0]) -> None:
         self.pipeline = pipeline
+        self.backend = check_backend(backend)
         self.window = pipeline.position.window
         self.start_xy = np.asarray(start_xy, dtype=np.float64)
         self.orientation = OrientationStream(pipeline.orientation, pipeline.q_scale, calibration,
-                                             pipeline.r_scale, pipeline.init_sigma)
+                                             pipeline.r_scale, pipeline.init_sigma, backend)
         # The samples of the window being filled: world-frame [a_lin, ω] (k, 6), dt (k,) s, t (k,) s.
         self._x = torch.zeros(0, 6)
         self._dt = torch.zeros(0)
@@ -387,8 +418,9 @@ class PipelineStream:
         if not complete:
             return PipelineOutput(q, P, *self._no_positions())
         starts = [k * (W - 1) for k in range(complete)]
-        relative = self.pipeline.position.module.net.relative_positions(
-            torch.stack([self._x[s:s + W] for s in starts]), torch.stack([self._dt[s:s + W] for s in starts]))
+        relative = self.pipeline.position.relative_positions(
+            torch.stack([self._x[s:s + W] for s in starts]), torch.stack([self._dt[s:s + W] for s in starts]),
+            self.backend)
         end = starts[-1] + W
         return PipelineOutput(q, P, *self._emit(chain_windows(list(relative), starts, end, self._offset), end))
 
@@ -400,7 +432,7 @@ class PipelineStream:
         no_q, no_P = np.zeros((0, 4)), np.zeros((0, 3, 3))
         if len(self._t) == 0 or self._emitted == self._first + len(self._t):
             return PipelineOutput(no_q, no_P, *self._no_positions())
-        relative = self.pipeline.position.module.net.relative_positions(self._x[None], self._dt[None])[0]
+        relative = self.pipeline.position.relative_positions(self._x[None], self._dt[None], self.backend)[0]
         return PipelineOutput(no_q, no_P, *self._emit(relative + self._offset, len(self._t)))
 
     def _no_positions(self) -> tuple[np.ndarray, np.ndarray, int]:

@@ -49,9 +49,9 @@ def pipeline(calibration) -> PipelinePredictor:
                              PositionPredictor(position), q_scale=0.01)
 
 
-def run_stream(pipeline, traj, bounds, start_xy):
+def run_stream(pipeline, traj, bounds, start_xy, backend="onnxruntime"):
     """Stream ``traj`` in chunks ``[bounds[i], bounds[i+1])``, flush, and concatenate the outputs."""
-    stream = pipeline.stream(start_xy=start_xy)
+    stream = pipeline.stream(start_xy=start_xy, backend=backend)
     outputs = [stream.push(traj.slice(a, b)) for a, b in zip(bounds[:-1], bounds[1:])] + [stream.flush()]
     expected_index = 0
     for out in outputs:  # positions come in order, without gaps or repeats
@@ -60,16 +60,18 @@ def run_stream(pipeline, traj, bounds, start_xy):
     return outputs
 
 
+@pytest.mark.parametrize("backend", ["onnxruntime", "torch"])
 @pytest.mark.parametrize("n, chunk", [(2500, 100), (2500, 37), (2500, 1000), (1 + 4 * (WINDOW - 1), 100),
                                       (180, 100), (1, 1)])
-def test_stream_in_chunks_equals_the_offline_pipeline(pipeline, traj, n, chunk):
+def test_stream_in_chunks_equals_the_offline_pipeline(pipeline, traj, n, chunk, backend):
     """1-s chunks; chunks that divide neither the window nor its stride; chunks completing several
     windows at once; a recording whose last window ends on its last sample (the flush returns nothing);
-    one shorter than a window (all positions at the flush); a single sample."""
+    one shorter than a window (all positions at the flush); a single sample. Both backends (the
+    offline pipeline always runs torch)."""
     part = traj.slice(0, n)
     start_xy = (3.0, -2.0)
     want = pipeline.predict(part, start_xy=start_xy)
-    outputs = run_stream(pipeline, part, list(range(0, n, chunk)) + [n], start_xy)
+    outputs = run_stream(pipeline, part, list(range(0, n, chunk)) + [n], start_xy, backend)
     q = np.concatenate([o.q for o in outputs])
     P = np.concatenate([o.P for o in outputs])
     pos = np.concatenate([o.pos for o in outputs])
