@@ -32,6 +32,7 @@ from idol_lightning.metrics import (
     sigma_from_cov,
     time_window_ends,
     trte,
+    trte_sums,
 )
 
 RNG = np.random.default_rng(3)
@@ -123,15 +124,122 @@ def test_trte_from_timestamps_matches_rate_even_with_jitter():
     assert torch.equal(ends[ok], torch.arange(n - 20) + 20)
 
 
-def test_trte_nan_when_trajectory_shorter_than_window_and_mask_on_either_end():
-    gt, est = line(10, 0.1), line(10, 0.2)
-    assert math.isnan(float(trte(gt, est, window_s=60.0, rate_hz=100.0)))
+def test_trte_short_trajectory_scaled_or_skipped_and_mask_on_either_end():
+    gt, est = line(10, 0.1), line(10, 0.2)  # 0.09 s at 100 Hz: end-to-end error 0.9 m
+    assert float(trte(gt, est, window_s=60.0, rate_hz=100.0)) == pytest.approx(0.9 * 60.0 / 0.09, rel=1e-12)
+    assert math.isnan(float(trte(gt, est, window_s=60.0, rate_hz=100.0, short="skip")))
     gt, est = line(30, 0.1), line(30, 0.1)
     est[25, 0] += 7.0  # only the window ending at 25 sees it, and its end is masked
     mask = np.ones(30, bool)
     mask[25] = False
     assert float(trte(gt, est, window_s=2.0, rate_hz=10.0, mask=mask)) == pytest.approx(0.0, abs=1e-12)
     assert float(trte(gt, est, window_s=2.0, rate_hz=10.0)) > 0.5
+
+
+def walk_with_bias(seconds: float, rate_hz: float, bias) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Timestamps, a 1 m/s straight walk along x and an estimate whose velocity is off by ``bias`` (m/s)."""
+    t = np.arange(int(round(seconds * rate_hz)) + 1) / rate_hz
+    gt = np.zeros((len(t), 3))
+    gt[:, 0] = t
+    est = gt.copy()
+    est[:, :2] += np.outer(t, bias)
+    return t, gt, est
+
+
+def random_walk(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    gt = np.cumsum(rng.normal(0.0, 0.01, (n, 3)), axis=0)
+    return gt, gt + np.cumsum(rng.normal(0.0, 0.002, (n, 3)), axis=0)
+
+
+def trte_windows_np(gt, est, w, valid=None):
+    """The windowed T-RTE (every start i with i and i + w valid), written out in numpy."""
+    valid = np.ones(len(gt), bool) if valid is None else valid
+    ok = valid[:-w] & valid[w:]
+    d = (gt[w:, :2] - gt[:-w, :2]) - (est[w:, :2] - est[:-w, :2])
+    return math.sqrt(np.sum(d[ok] ** 2) / ok.sum())
+
+
+def test_trte_short_walk_with_velocity_bias_is_bias_times_window():
+    t, gt, est = walk_with_bias(30.0, 100.0, [0.03, 0.04])  # |bias| = 0.05 m/s
+    # 30 s < 60 s: one term, the 30 s drift (1.5 m) scaled by 60 / 30.
+    assert float(trte(gt, est, window_s=60.0, rate_hz=100.0)) == pytest.approx(0.05 * 60.0, rel=1e-12)
+    # Duration from the timestamps (epoch seconds, and a rate that would say otherwise).
+    assert float(trte(gt, est, window_s=60.0, rate_hz=7.0, t=1.7e9 + t)) == pytest.approx(3.0, rel=1e-9)
+    # A walk longer than the window with the same bias: every window errs by the same 3 m.
+    _, gt_long, est_long = walk_with_bias(90.0, 20.0, [0.03, 0.04])
+    assert float(trte(gt_long, est_long, window_s=60.0, rate_hz=20.0)) == pytest.approx(3.0, rel=1e-12)
+
+
+def test_trte_short_threshold_is_the_window_rule():
+    # 60 s exactly (6001 samples at 100 Hz) has one window; one sample less is short.
+    _, gt, est = walk_with_bias(60.0, 100.0, [0.0, 0.01])
+    assert trte_sums(gt, est)[1] == 1 and trte_sums(gt, est, short="skip")[1] == 1
+    s, c = trte_sums(gt[:-1], est[:-1])
+    assert c == 1 and trte_sums(gt[:-1], est[:-1], short="skip")[1] == 0
+    assert float(torch.sqrt(s)) == pytest.approx(0.01 * 60.0, rel=1e-12)  # 59.99 s drift × 60 / 59.99
+
+
+@pytest.mark.parametrize("with_mask, with_t", [(False, False), (True, False), (False, True), (True, True)])
+def test_trte_at_least_one_window_long_is_unchanged(with_mask, with_t):
+    gt, est = random_walk(9000, seed=5)  # 90 s at 100 Hz
+    mask = RNG.uniform(size=len(gt)) > 0.2 if with_mask else None
+    t = 1.7e9 + np.arange(len(gt)) / 100.0 if with_t else None
+    scaled = trte_sums(gt, est, t=t, mask=mask)
+    skipped = trte_sums(gt, est, t=t, mask=mask, short="skip")
+    assert torch.equal(scaled[0], skipped[0]) and torch.equal(scaled[1], skipped[1])  # bit for bit
+    assert float(trte(gt, est, t=t, mask=mask)) == pytest.approx(trte_windows_np(gt, est, 6000, mask), rel=1e-12)
+
+
+def test_trte_pools_one_term_per_short_trajectory():
+    t_s, gt_s, est_s = walk_with_bias(30.0, 100.0, [0.05, 0.0])  # short: one term of 3 m
+    gt_l, est_l = random_walk(7000, seed=6)  # 70 s: 1000 windows
+    long_sq, long_count = trte_sums(gt_l, est_l)
+    assert long_count == 1000
+    metric = TRTE()
+    metric.update(torch.tensor(est_s), torch.tensor(gt_s), t=torch.tensor(t_s))
+    metric.update(torch.tensor(est_l), torch.tensor(gt_l))
+    assert float(metric.count) == 1001
+    assert float(metric.sum_sq) == pytest.approx(9.0 + float(long_sq), rel=1e-12)
+    assert float(metric.compute()) == pytest.approx(math.sqrt((9.0 + float(long_sq)) / 1001), rel=1e-12)
+    # The same pair as one padded batch: the mask ends the short row.
+    n = len(gt_l)
+    gt_b, est_b = np.zeros((2, n, 3)), np.zeros((2, n, 3))
+    gt_b[0, : len(gt_s)], est_b[0, : len(gt_s)] = gt_s, est_s
+    gt_b[0, len(gt_s):] = est_b[0, len(gt_s):] = np.nan
+    gt_b[1], est_b[1] = gt_l, est_l
+    mask = np.isfinite(gt_b).all(-1)
+    assert float(trte(gt_b, est_b, mask=mask)) == pytest.approx(float(metric.compute()), rel=1e-12)
+    skip = TRTE(short="skip")
+    skip.update(torch.tensor(est_s), torch.tensor(gt_s))
+    skip.update(torch.tensor(est_l), torch.tensor(gt_l))
+    assert float(skip.count) == 1000 and float(skip.compute()) == float(trte(gt_l, est_l))
+
+
+def test_trte_short_span_of_a_masked_trajectory():
+    # 90 s long, but only 20 s of it valid (10 s .. 30 s), with a gap inside: the valid span is short,
+    # its first-to-last error is scaled by 60 / 20; the gap does not split it.
+    t, gt, est = walk_with_bias(90.0, 10.0, [0.0, 0.02])
+    est[:100] += 50.0  # outside the valid span: not scored
+    est[301:] = np.nan
+    mask = np.zeros(len(t), bool)
+    mask[100:301] = True
+    mask[150:200] = False
+    assert float(trte(gt, est, rate_hz=10.0, mask=mask)) == pytest.approx(0.02 * 60.0, rel=1e-12)
+    assert float(trte(gt, est, window_s=60.0, t=t, mask=mask)) == pytest.approx(1.2, rel=1e-12)
+    assert math.isnan(float(trte(gt, est, rate_hz=10.0, mask=mask, short="skip")))
+    one = np.zeros(len(t), bool)
+    one[120] = True  # a single valid step has no duration: no term
+    assert trte_sums(gt, est, rate_hz=10.0, mask=one)[1] == 0
+    assert trte_sums(gt, est, rate_hz=10.0, mask=np.zeros(len(t), bool))[1] == 0
+
+
+def test_trte_short_mode_is_checked():
+    gt, est = line(10, 0.1), line(10, 0.1)
+    with pytest.raises(ValueError, match="short must be one of"):
+        trte(gt, est, short="nan")
+    with pytest.raises(ValueError, match="short must be one of"):
+        TRTE(short="drop")
 
 
 # ---------------------------------------------------------------- D-RTE

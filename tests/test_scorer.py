@@ -301,10 +301,10 @@ def test_write_report(tmp_path, dataset):
     write_prediction(prediction_path(tmp_path / "pred", a.meta.name), a.t, pos=a.p_gt, q=a.q_gt)
     write_prediction(prediction_path(tmp_path / "pred", b.meta.name), b.t, pos=b.p_gt, q=rotate_small(b.q_gt, 0.2))
     write_prediction(prediction_path(tmp_path / "pred", c.meta.name), c.t, pos=c.p_gt)
-    result = score(dataset, tmp_path / "pred")  # 5 s trajectories: no 60 s window, T-RTE is NaN
+    result = score(dataset, tmp_path / "pred")  # 5 s trajectories: no 60 s window, one end-to-end term each
     paths = write_report(result, tmp_path / "out")
     data = json.loads(paths["json"].read_text())
-    assert data["summary"]["t_rte"] is None and data["summary"]["trajectories"] == 3
+    assert data["summary"]["t_rte"] == pytest.approx(0.0, abs=1e-9) and data["summary"]["trajectories"] == 3
     assert data["groups"]["building1/known"]["orient_rmse"] == pytest.approx(math.sqrt(0.04 / 2), abs=1e-9)
     text = paths["markdown"].read_text()
     assert "| group | trajectories |" in text and "| building1/known | 2 |" in text

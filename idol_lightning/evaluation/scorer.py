@@ -5,7 +5,9 @@ Each trajectory is matched by ``traj.meta.name`` to ``pred_dir/<name>.feather`` 
 timestamps, and every metric that applies is computed: orientation RMSE / mean / median when the
 file has orientations, the σ calibration shares when it also has ``sigma`` or covariances, and
 ATE / T-RTE / D-RTE when it has positions. Steps are scored where the ground truth is finite, the
-prediction covers the time and ``traj.mask`` (if any) is true.
+prediction covers the time and ``traj.mask`` (if any) is true. A trajectory whose scored span is
+shorter than the T-RTE window gives one T-RTE term, its end-to-end displacement error scaled by
+window / duration (RoNIN's convention, :func:`~idol_lightning.metrics.position.trte`).
 
 Results are per trajectory and pooled per group (``building<k>/<split>``, plus ``all``): pooled
 metrics take the RMSE over every error term of the group; ``*_traj_mean`` is the mean of the
@@ -270,7 +272,8 @@ def write_report(result: dict, out_dir: Path) -> dict[str, Path]:
     paths["json"].write_text(json.dumps(_jsonable(plain), indent=2, allow_nan=False) + "\n")
     s = result["settings"]
     lines = ["# Metrics", "",
-             f"Predictions: `{s['pred_dir']}`; alignment: {s['align']}; T-RTE window {s['window_s']:g} s; "
+             f"Predictions: `{s['pred_dir']}`; alignment: {s['align']}; T-RTE window {s['window_s']:g} s "
+             f"(a trajectory shorter than that: its end-to-end error × window / duration); "
              f"D-RTE distance {s['distance_m']:g} m. Pooled values are RMSE over all steps of a group.", "",
              "## Groups", "", *_table(result["groups"], "group"), "",
              "## Trajectories", "", *_table(result["trajectories"], "trajectory"), ""]

@@ -5,7 +5,10 @@ L2 norm *inside* the mean (paper Eq. 4):
 
 - ATE: ``E_i = x_i − x̂_i``.
 - T-RTE: ``E_i = (x_j − x_i) − (x̂_j − x̂_i)`` with ``j`` the sample ``window_s`` (60 s) after ``i``;
-  every start ``i`` whose window end lies in the trajectory.
+  every start ``i`` whose window end lies in the trajectory. A trajectory whose valid span (first
+  to last valid step) is shorter than one window gives one term instead, RoNIN's convention: the
+  first-to-last displacement error scaled by ``window_s / duration`` (``short="scale"``, the
+  default; ``short="skip"`` gives it no term).
 - D-RTE: the same with ``j`` the first sample at which the ground truth has travelled
   ``distance_m`` (1 m) of path since ``i``.
 
@@ -136,22 +139,74 @@ def rte(gt, est, ends, valid) -> torch.Tensor:
     return _rmse(*rte_sums(gt, est, ends, valid))
 
 
-def trte_sums(gt, est, window_s: float = 60.0, rate_hz: float = 100.0, t=None, mask=None):
+SHORT_MODES = ("scale", "skip")
+
+
+def short_span_sums(gt, est, ends, valid, window_s: float = 60.0, rate_hz: float = 100.0,
+                    t=None) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(Σ ‖E‖², count)`` of the T-RTE terms of trajectories shorter than one window.
+
+    Each trajectory (a row of the leading dimensions) whose window from its first valid step ends
+    after its last valid step (``ends`` from :func:`time_window_ends`) gives one term: the error of
+    the displacement from the first to the last valid step, times ``window_s / duration`` with
+    ``duration`` from ``t`` (s) or ``(last − first) / rate_hz``. Rows with fewer than two valid
+    steps, or at least one window long, give none (the latter are scored by their windows).
+    """
+    n = valid.shape[-1]
+    arange = torch.arange(n, device=valid.device).expand(valid.shape)
+    first = torch.where(valid, arange, torch.full_like(arange, n)).min(-1).values.clamp(max=n - 1)
+    last = torch.where(valid, arange, torch.full_like(arange, -1)).max(-1).values
+    first_end = ends.gather(-1, first[..., None])[..., 0]
+    short = (last > first) & (first_end > last)
+    last = last.clamp(min=0)
+    if t is None:
+        duration = (last - first).double() / rate_hz
+    else:
+        t = _tensor(t).to(device=valid.device, dtype=torch.float64).expand(valid.shape)
+        duration = t.gather(-1, last[..., None])[..., 0] - t.gather(-1, first[..., None])[..., 0]
+    gt2, est2 = gt[..., :2], est[..., :2]
+
+    def at(x, index):
+        return x.gather(-2, index[..., None, None].expand(*index.shape, 1, 2))[..., 0, :]
+
+    err = (at(gt2, last) - at(gt2, first)) - (at(est2, last) - at(est2, first))
+    scale = (window_s / duration).to(err.dtype)
+    sq = ((err * scale[..., None]) ** 2).sum(-1).double()
+    return torch.where(short, sq, torch.zeros_like(sq)).sum(), short.sum().double()
+
+
+def trte_sums(gt, est, window_s: float = 60.0, rate_hz: float = 100.0, t=None, mask=None,
+              short: str = "scale"):
     """``(Σ ‖E_i‖², count)`` of T-RTE; see :func:`trte`."""
+    if short not in SHORT_MODES:
+        raise ValueError(f"short must be one of {SHORT_MODES}, got {short!r}")
     gt, est = _tensor(gt), _tensor(est)
     valid = _check_positions(gt, est, mask)
     ends, in_range = time_window_ends(valid.shape, window_s, rate_hz, t, device=gt.device)
     end_valid = valid.gather(-1, ends.clamp(max=valid.shape[-1] - 1))
-    return rte_sums(gt, est, ends, valid & in_range & end_valid)
+    sum_sq, count = rte_sums(gt, est, ends, valid & in_range & end_valid)
+    if short == "scale":
+        # Disjoint from the windows above (a short row has none); adds an exact 0 where no row is short.
+        short_sq, short_count = short_span_sums(gt, est, ends, valid, window_s, rate_hz, t)
+        sum_sq, count = sum_sq + short_sq, count + short_count
+    return sum_sq, count
 
 
-def trte(gt, est, window_s: float = 60.0, rate_hz: float = 100.0, t=None, mask=None) -> torch.Tensor:
+def trte(gt, est, window_s: float = 60.0, rate_hz: float = 100.0, t=None, mask=None,
+         short: str = "scale") -> torch.Tensor:
     """Time-normalised RTE (m): displacement error over every window of ``window_s`` s.
 
     The window length is ``window_s · rate_hz`` samples, or taken from the timestamps ``t``. A
     window counts if both its start and end steps are valid.
+
+    A trajectory whose valid span is shorter than one window (no window from its first valid step
+    reaches its last one) has no such window. With ``short="scale"`` (default) it gives one term,
+    RoNIN's convention for short sequences: the displacement error from its first to its last valid
+    step, scaled by ``window_s / duration`` (a drift growing linearly in time, extrapolated to one
+    window; :func:`short_span_sums`). With ``short="skip"`` it gives none (NaN if nothing else is
+    scored). Trajectories at least one window long are scored by their windows either way.
     """
-    return _rmse(*trte_sums(gt, est, window_s, rate_hz, t, mask))
+    return _rmse(*trte_sums(gt, est, window_s, rate_hz, t, mask, short))
 
 
 def drte_sums(gt, est, distance_m: float = 1.0, mask=None):
@@ -235,16 +290,21 @@ class ATE(_RMSEMetric):
 
 
 class TRTE(_RMSEMetric):
-    """Time-normalised relative trajectory error (m) over windows of ``window_s`` s."""
+    """Time-normalised relative trajectory error (m) over windows of ``window_s`` s; a trajectory
+    shorter than one window counts once, its end-to-end error scaled to the window (``short``)."""
 
-    def __init__(self, window_s: float = 60.0, rate_hz: float = 100.0, **kwargs) -> None:
+    def __init__(self, window_s: float = 60.0, rate_hz: float = 100.0, short: str = "scale", **kwargs) -> None:
         super().__init__(**kwargs)
-        self.window_s, self.rate_hz = window_s, rate_hz
+        if short not in SHORT_MODES:
+            raise ValueError(f"short must be one of {SHORT_MODES}, got {short!r}")
+        self.window_s, self.rate_hz, self.short = window_s, rate_hz, short
 
     def update(self, preds: torch.Tensor, target: torch.Tensor, mask: Optional[torch.Tensor] = None,
                t: Optional[torch.Tensor] = None) -> None:
-        """``preds``/``target`` ``(..., N, D)``; ``t`` timestamps (s) replace the nominal rate."""
-        self._accumulate(trte_sums(target, preds, self.window_s, self.rate_hz, t, mask))
+        """``preds``/``target`` ``(..., N, D)``; ``t`` timestamps (s) replace the nominal rate.
+
+        Each trajectory shorter than one window adds one term (see :func:`trte`, ``short``)."""
+        self._accumulate(trte_sums(target, preds, self.window_s, self.rate_hz, t, mask, self.short))
 
 
 class DRTE(_RMSEMetric):
