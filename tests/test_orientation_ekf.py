@@ -185,10 +185,9 @@ def _random_problem(B: int, N: int, seed: int, dtype=torch.float64):
     return [t.to(dtype) for t in (gyr_meas, dt, meas, R)] + [mask]
 
 
-@pytest.mark.parametrize("B", [2, 12])  # Python-float recursion / numpy recursion
+@pytest.mark.parametrize("B", [1, 16])  # streaming / batched (formerly two implementations)
 @pytest.mark.parametrize("transport", [False, True])
 def test_fast_path_equals_reference_in_float64(B, transport, monkeypatch):
-    assert (B >= ekf_module._NUMPY_MIN_BATCH) == (B == 12)
     monkeypatch.setattr(ekf_module, "_BLOCK", 97)  # several blocks: the state is carried across them
     gyr, dt, meas, R, mask = _random_problem(B, 300, seed=10 + B)
     gen = torch.Generator().manual_seed(B)
@@ -205,7 +204,7 @@ def test_fast_path_equals_reference_in_float64(B, transport, monkeypatch):
 
 
 def test_fast_path_is_within_1e6_rad_of_the_float32_reference_over_a_long_sequence():
-    """Float32 batched (numpy recursion) and batch-1 streaming (chunks through forward, and single
+    """Float32 batched and batch-1 streaming (chunks through forward, and single
     steps) against the float32 reference; the difference is the reference's own float32 rounding."""
     B, N = 12, 3000
     gyr, dt, meas, R, mask = _random_problem(B, N, seed=20, dtype=torch.float32)
@@ -250,6 +249,56 @@ def test_fast_path_is_within_1e6_rad_of_the_float32_reference_over_a_long_sequen
     assert torch.cat(err).max() < 1e-6
 
 
+@pytest.mark.parametrize("B", [1, 5])
+@pytest.mark.parametrize("transport", [False, True])
+def test_fast_step_equals_reference_step(B, transport):
+    """``step`` without gradients (the compiled recursion, one step) against ``predict`` + ``update``,
+    with and without a measurement, ``dt`` per row or scalar, float64 and float32."""
+    gyr, dt, meas, R, _ = _random_problem(B, 40, seed=40 + B)
+    gen = torch.Generator().manual_seed(41)
+    ekf = OrientationEKF(q_scale=2e-3, transport_covariance=transport, r_scale=1.7)
+    x = x_ref = G.from_rotvec(torch.randn(B, 3, generator=gen, dtype=torch.float64))
+    P = P_ref = _random_spd(B, [0.3, 0.5, 0.9], gen)
+    for k in range(1, 40):
+        step_dt = dt[:, k] if k % 2 else DT
+        measurement = (meas[:, k], R[:, k]) if k % 5 else ()
+        with torch.no_grad():
+            fast = ekf._step_fast(x, P, gyr[:, k], torch.as_tensor(step_dt, dtype=torch.float64),
+                                  *(measurement or (None, None)))
+            x, P = ekf.step(x, P, gyr[:, k], step_dt, *measurement)
+        assert torch.equal(x, fast[0]) and torch.equal(P, fast[1])  # step() took the fast path
+        x_ref, P_ref = ekf.predict(x_ref, P_ref, gyr[:, k], step_dt)
+        if measurement:
+            x_ref, P_ref = ekf.update(x_ref, P_ref, *measurement)
+        assert x.shape == (B, 4) and P.shape == (B, 3, 3) and x.dtype == P.dtype == torch.float64
+        assert G.angle_error(x, x_ref).max() < 1e-12
+        torch.testing.assert_close(P, P_ref, rtol=1e-10, atol=1e-14)
+    x32, P32 = ekf.step(x_ref.float(), P_ref.float(), gyr[:, 1].float(), dt[:, 1].float(), meas[:, 1].float(),
+                        R[:, 1].float())
+    x64, P64 = ekf.step(x_ref, P_ref, gyr[:, 1], dt[:, 1], meas[:, 1], R[:, 1])
+    assert x32.dtype == P32.dtype == torch.float32
+    assert G.angle_error(x32.double(), x64).max() < 1e-6
+
+
+def test_the_kernel_is_compiled_once_for_every_kind_of_call(monkeypatch):
+    """float32 and float64, scalar and per-step dt, masks or none, transport or not, expanded (stride-0)
+    covariances, several blocks, single steps: all reach the compiled recursion with the same argument
+    types, so it is compiled (or loaded from numba's cache) exactly once."""
+    monkeypatch.setattr(ekf_module, "_BLOCK", 23)
+    gyr, dt, meas, R, mask = _random_problem(3, 50, seed=50)
+    with torch.no_grad():
+        for transport in (False, True):
+            ekf = OrientationEKF(transport_covariance=transport)
+            for dtype in (torch.float64, torch.float32):
+                g, d, m, r = (t.to(dtype) for t in (gyr, dt, meas, R))
+                ekf(g, d, m, r)
+                ekf(g[:1, :20], DT, m[:1, :20], r[:1, :1].expand(1, 20, 3, 3), update_mask=mask[:1, :20])
+                ekf(g, d, m, r, q0=m[:, 3], P0=r[:, 3], update_mask=mask)
+                ekf.step(m[:, 0], r[:, 0], g[:, 1], d[:, 1], m[:, 1], r[:, 1])
+                ekf.step(m[:1, 0], r[:1, 0], g[:1, 1], DT)
+    assert len(ekf_module._kernel().signatures) == 1
+
+
 def test_forward_takes_the_fast_path_only_without_gradients():
     gyr, dt, meas, R, mask = _random_problem(3, 50, seed=30)
     ekf = OrientationEKF(transport_covariance=True)
@@ -272,7 +321,7 @@ def test_r_scale_is_the_same_as_scaling_every_measurement_covariance(path):
     mask = None if path == "step" else mask
     scaled, plain = OrientationEKF(q_scale=1e-3, r_scale=20.0), OrientationEKF(q_scale=1e-3)
     q_ref, P_ref = run(plain, "reference", gyr, dt, meas, 20.0 * R, update_mask=mask)
-    if path == "step":  # streaming: step() takes the Python-float fast path
+    if path == "step":  # streaming: step() takes the fast path (one-step blocks of the compiled recursion)
         x, P = scaled.update(*scaled.initial_state(meas[:, 0]), meas[:, 0], R[:, 0])
         for k in range(1, 60):
             x, P = scaled.step(x, P, gyr[:, k], dt[:, k], meas[:, k], R[:, k])

@@ -34,12 +34,17 @@ rounding (float32 in training) and for any ``K``; the result is symmetrised ``(P
 Speed (docs/benchmarks.md). The reference path is written with the shared quaternion operations on torch
 tensors: differentiable, any device, but each step is ~100 small torch calls. When no gradient is
 needed and the tensors are on the CPU, :meth:`forward` and :meth:`step` take a float64 fast path
-with the same results (to rounding; cast back to the input dtype): the gyro increments of a block
-of steps are computed at once, then the recursion runs on Python floats, one trajectory at a time,
-for batches smaller than ``_NUMPY_MIN_BATCH`` (streaming), or on numpy arrays laid out
-``(component, batch)`` for larger batches. It writes the products out on components and updates
-the covariance as ``P ← K R``, which equals ``(I − K)P`` and the Joseph form for the optimal gain
-and, unlike ``(I − K)P``, has no cancellation when ``R ≪ P``.
+with the same results (to rounding; cast back to the input dtype): one numba-compiled recursion
+(:func:`_filter`, serial, one trajectory after the other) on scalars, in blocks of ``_BLOCK`` steps,
+the same for every batch size. It computes the gyro increment of each step itself, writes the
+products out on components and updates the covariance as ``P ← K R``, which equals ``(I − K)P`` and
+the Joseph form for the optimal gain and, unlike ``(I − K)P``, has no cancellation when ``R ≪ P``.
+Measured (2-core CPU, one torch thread, float64): batch 1 × 100 steps (1 s of streaming) 0.05 ms
+per call, of which the recursion is ~15 µs and the rest argument checks and torch ↔ numpy
+conversions; batch 64 × 6000 steps 0.07 s (~130–180 ns per trajectory-step at any batch size, with
+or without transport); one ``step`` ~25 µs. (The former Python-float / numpy recursions: 0.45 ms
+and 0.42 s.) The kernel is compiled on first use (~2 s) and cached in ``__pycache__`` (a later
+process loads it in ~0.3–0.6 s, plus ~0.2 s to import numba).
 """
 from __future__ import annotations
 
@@ -54,7 +59,6 @@ from idol_lightning.geometry import boxminus, boxplus, from_rotvec, normalize, q
 
 Tensor = torch.Tensor
 
-_NUMPY_MIN_BATCH = 10  # fast path: batches at least this large run the numpy recursion (measured crossover)
 _BLOCK = 4096  # fast path: steps per block (bounds its float64 temporaries)
 
 
@@ -213,60 +217,40 @@ class OrientationEKF(nn.Module):
         B, N = gyr.shape[:2]
         x = _float64(meas_q[:, 0] if q0 is None else q0)
         x = x / np.linalg.norm(x, axis=-1, keepdims=True)
-        P = np.broadcast_to(self.init_sigma**2 * np.eye(3), (B, 3, 3)) if P0 is None else _float64(P0)
-        q_out = torch.empty(B, N, 4, dtype=gyr.dtype)
-        P_out = torch.empty(B, N, 3, 3, dtype=gyr.dtype)
-        use_numpy = B >= _NUMPY_MIN_BATCH
-        if use_numpy:  # state as (component, batch)
-            x, P = np.ascontiguousarray(x.T), np.ascontiguousarray(P.transpose(1, 2, 0))
-        else:  # per trajectory: a 4-tuple and the upper triangle of P
-            x = [tuple(row) for row in x.tolist()]
-            P = [tuple(Pb[_TRIU].tolist()) for Pb in P]
+        P = np.empty((B, 3, 3))
+        P[:] = self.init_sigma**2 * np.eye(3) if P0 is None else _float64(P0)
+        kernel = _kernel()
+        q_out = P_out = None
         for start in range(0, N, _BLOCK):
             block = slice(start, min(start + _BLOCK, N))
-            use = None if mask is None else mask[:, block].numpy()
-            rotvec = _float64(gyr[:, block]) * (_float64(dt[:, block])[..., None] if dt.ndim else float(dt))
-            if start == 0:
-                rotvec[:, 0] = 0.0  # gyr[:, 0] and dt[:, 0] are not used
-            dq = _quat_exp(0.5 * rotvec)  # (B, n, 4)
-            rot = _rotmat(dq) if self.transport_covariance else None
-            z, R = _float64(meas_q[:, block]), self.r_scale * _float64(meas_R[:, block])
-            if use is not None:  # skipped measurements: any finite values (they get zero gain)
-                z = np.where(use[..., None], z, np.array([1.0, 0.0, 0.0, 0.0]))
-                R = np.where(use[..., None, None], R, np.eye(3))
-            propagate_first = start > 0
-            if use_numpy:
-                qs, Ps, x, P = _filter_numpy(x, P, *(_soa(a) for a in (dq, rot, z, R, use)), self.q_scale,
-                                             propagate_first)
-                q_out[:, block] = torch.from_numpy(qs.transpose(2, 0, 1))
-                P_out[:, block] = torch.from_numpy(Ps.transpose(3, 0, 1, 2))
-            else:
-                for b in range(B):
-                    qs, Ps, x[b], P[b] = _filter_python(
-                        x[b], P[b], dq[b].tolist(), None if rot is None else rot[b].reshape(-1, 9).tolist(),
-                        z[b].tolist(), R[b][:, _TRIU[0], _TRIU[1]].tolist(),
-                        None if use is None else use[b].tolist(), self.q_scale, propagate_first)
-                    q_out[b, block] = torch.from_numpy(np.array(qs))
-                    P_out[b, block] = torch.from_numpy(np.array(Ps)[:, _SYM])
+            n = block.stop - start
+            use = np.ones((B, n), dtype=np.bool_) if mask is None else np.ascontiguousarray(mask[:, block].numpy())
+            steps = np.full((B, n), float(dt)) if dt.ndim == 0 else _float64(dt[:, block])
+            qs, Ps, x, P = kernel(_float64(gyr[:, block]), steps, _float64(meas_q[:, block]),
+                                  _float64(meas_R[:, block]), use, x, P, self.q_scale, self.r_scale,
+                                  self.transport_covariance, start > 0)
+            if n == N:  # one block (streaming chunks, most recordings): no copy for float64
+                return torch.from_numpy(qs).to(gyr.dtype), torch.from_numpy(Ps).to(gyr.dtype)
+            if q_out is None:
+                q_out = torch.empty(B, N, 4, dtype=gyr.dtype)
+                P_out = torch.empty(B, N, 3, 3, dtype=gyr.dtype)
+            q_out[:, block] = torch.from_numpy(qs)
+            P_out[:, block] = torch.from_numpy(Ps)
         return q_out, P_out
 
     def _step_fast(self, x: Tensor, P: Tensor, gyr: Tensor, dt: Tensor, meas_q: Optional[Tensor],
                    meas_R: Optional[Tensor]) -> tuple[Tensor, Tensor]:
-        """:meth:`step` on Python floats, one row at a time."""
-        dts = dt.expand(gyr.shape[:-1]).tolist()
-        zs = None if meas_q is None else meas_q.tolist()
-        Rs = None if meas_R is None else (self.r_scale * meas_R.to(torch.float64)).tolist()
-        rows_x, rows_P = [], []
-        for b, (xb, Pb, (gx, gy, gz)) in enumerate(zip(x.tolist(), P.tolist(), gyr.tolist())):
-            half = 0.5 * dts[b]
-            dq = _py_exp(gx * half, gy * half, gz * half)
-            rot = _py_rotmat(dq) if self.transport_covariance else None
-            xb, Pb = _py_predict(tuple(xb), _upper(Pb), dq, rot, self.q_scale)
-            if zs is not None:
-                xb, Pb = _py_update(xb, Pb, tuple(zs[b]), _upper(Rs[b]))
-            rows_x.append(xb)
-            rows_P.append([[Pb[i] for i in row] for row in _SYM.tolist()])
-        return torch.tensor(rows_x, dtype=x.dtype), torch.tensor(rows_P, dtype=P.dtype)
+        """:meth:`step` as a one-step block of the compiled recursion."""
+        B = gyr.shape[0]
+        steps = np.empty((B, 1))
+        steps[:, 0] = dt.detach().numpy()  # dt scalar or (B,)
+        if meas_q is None:
+            z, R, use = np.zeros((B, 1, 4)), np.zeros((B, 1, 3, 3)), np.zeros((B, 1), dtype=np.bool_)
+        else:
+            z, R, use = _float64(meas_q)[:, None], _float64(meas_R)[:, None], np.ones((B, 1), dtype=np.bool_)
+        _, _, x_new, P_new = _kernel()(_float64(gyr)[:, None], steps, z, R, use, _float64(x), _float64(P),
+                                       self.q_scale, self.r_scale, self.transport_covariance, True)
+        return torch.from_numpy(x_new).to(x.dtype), torch.from_numpy(P_new).to(P.dtype)
 
     @staticmethod
     def _check(gyr, dt, meas_q, meas_R, q0, P0, update_mask) -> None:
@@ -293,20 +277,7 @@ class OrientationEKF(nn.Module):
 
 
 # --------------------------------------------------------------------------------------------------
-# Fast path helpers. Quaternions (w, x, y, z) as in the geometry module; symmetric 3×3 matrices on
-# Python floats as their upper triangle (p00, p01, p02, p11, p12, p22).
-
-_TRIU = (np.array([0, 0, 0, 1, 1, 2]), np.array([0, 1, 2, 1, 2, 2]))
-_SYM = np.array([[0, 1, 2], [1, 3, 4], [2, 4, 5]])  # upper-triangle index of each (i, j)
-# p ⊗ q = L(p) q with L(p)[i, j] = _L_SIGN[i, j]·p[_L_INDEX[i, j]]; q* ⊗ r = L(q)ᵀ r. The signs carry a
-# trailing axis to broadcast over the batch of the (component, batch) layout.
-_L_INDEX = np.array([[0, 1, 2, 3], [1, 0, 3, 2], [2, 3, 0, 1], [3, 2, 1, 0]])
-_L_SIGN = np.array([[1, -1, -1, -1], [1, 1, -1, 1], [1, 1, 1, -1], [1, -1, 1, 1]], dtype=np.float64)[..., None]
-# p ⊗ q = M(q) p with M(q)[i, j] = _M_SIGN[i, j]·q[_L_INDEX[i, j]].
-_M_SIGN = np.array([[1, -1, -1, -1], [1, 1, 1, -1], [1, -1, 1, 1], [1, 1, -1, 1]], dtype=np.float64)[..., None]
-# adj(S)[i, j] = S[a]·S[b] − S[c]·S[d] on the row-major flattened S, (a, b, c, d) = _ADJ[:, 3i + j].
-_ADJ = np.array([[4, 2, 1, 5, 0, 2, 3, 1, 0], [8, 7, 5, 6, 8, 3, 7, 6, 4],
-                 [5, 1, 2, 3, 2, 0, 4, 0, 1], [7, 8, 4, 8, 6, 5, 6, 7, 3]])
+# Fast path helpers. Quaternions (w, x, y, z) as in the geometry module.
 
 
 def _fast_path_applies(*tensors: Optional[Tensor]) -> bool:
@@ -317,22 +288,15 @@ def _fast_path_applies(*tensors: Optional[Tensor]) -> bool:
     return not (torch.is_grad_enabled() and any(t.requires_grad for t in given))
 
 
-def _upper(M: list) -> tuple:
-    """Upper triangle of a nested-list 3×3 matrix."""
-    return (M[0][0], M[0][1], M[0][2], M[1][1], M[1][2], M[2][2])
-
-
 def _float64(t: Tensor) -> np.ndarray:
-    return t.detach().numpy().astype(np.float64)
+    """A C-contiguous, writable float64 array of ``t`` (``t``'s own memory when it already is one): the
+    kernel's argument types never change, so it is compiled once."""
+    a = np.ascontiguousarray(t.detach().numpy(), dtype=np.float64)
+    return a if a.flags.writeable else a.copy()
 
 
-def _soa(a: Optional[np.ndarray]) -> Optional[np.ndarray]:
-    """``(B, n, ...)`` → contiguous ``(n, ..., B)``."""
-    return None if a is None else np.ascontiguousarray(np.moveaxis(a, 0, -1))
-
-
-# numpy forms of quat_exp and to_rotmat: the shared ones take numpy through torch, which costs more
-# than the rest of a 1 s streaming chunk's preparation.
+# numpy forms of quat_exp and to_rotmat (used by gyro_bias_ekf.py): the shared ones take numpy through
+# torch, which costs more than the rest of a small batch's step.
 def _quat_exp(h: np.ndarray) -> np.ndarray:
     """``exp((0, h)) = (cos|h|, sin|h|·h/|h|)`` for ``h (..., 3)``."""
     theta = np.linalg.norm(h, axis=-1, keepdims=True)
@@ -349,135 +313,106 @@ def _rotmat(q: np.ndarray) -> np.ndarray:
                     ).reshape(*q.shape[:-1], 3, 3)
 
 
-def _filter_numpy(x: np.ndarray, P: np.ndarray, dq: np.ndarray, rot: Optional[np.ndarray], z: np.ndarray,
-                  R: np.ndarray, use: Optional[np.ndarray], q_scale: float, propagate_first: bool):
-    """The recursion for a whole batch on ``(component, batch)`` arrays.
+def _filter(gyr, dt, z, R, use, x0, P0, q_scale, r_scale, transport, propagate_first):
+    """The recursion for a block of ``n`` steps of ``B`` trajectories (compiled by :func:`_kernel`).
 
-    ``x (4, B)``, ``P (3, 3, B)``; per step ``k`` of the block: ``dq, z (n, 4, B)``, ``rot, R (n, 3, 3,
-    B)``, ``use (n, B)``. Returns the block's ``x (n, 4, B)`` (normalised), ``P (n, 3, 3, B)`` and
-    the final state.
+    Float64 C-contiguous arrays: ``gyr (B, n, 3)`` rad/s, ``dt (B, n)`` s, measurements ``z (B, n, 4)``
+    and ``R (B, n, 3, 3)`` (scaled here by ``r_scale``; only the upper triangle is read), ``use (B, n)``
+    bool (False: no update, ``z`` and ``R`` not read), the state before the block ``x0 (B, 4)``, ``P0
+    (B, 3, 3)``. Step ``k`` propagates by ``gyr[:, k]·dt[:, k]`` (``k = 0`` only if ``propagate_first``),
+    then updates. Returns the block's ``q (B, n, 4)``, ``P (B, n, 3, 3)`` and the final ``x (B, 4)``,
+    ``P (B, 3, 3)``. ``P`` is carried as its upper triangle ``p00, p01, p02, p11, p12, p22``.
     """
-    einsum = np.einsum
-    n, B = z.shape[0], z.shape[-1]
-    xs, Ps = np.empty((n, 4, B)), np.empty((n, 3, 3, B))
-    right = dq[:, _L_INDEX] * _M_SIGN  # x ⊗ dq = right[k] x
-    Q = q_scale * np.eye(3)[..., None]
-    for k in range(n):
-        if k or propagate_first:
-            x = einsum("ijb,jb->ib", right[k], x)  # |x| is restored once per block, below
-            if rot is not None:
-                P = einsum("jib,jkb->ikb", rot[k], einsum("ijb,jkb->ikb", P, rot[k]))
-            P = P + Q
-        S = (P + R[k]).reshape(9, B)
-        g = S[_ADJ]
-        adj = (g[0] * g[1] - g[2] * g[3]).reshape(3, 3, B)
-        K = einsum("ijb,jkb->ikb", P, adj) / einsum("jb,jb->b", S[:3], adj[:, 0])  # P S⁻¹
-        if use is not None:
-            K = K * use[k]
-        P_new = einsum("ijb,jkb->ikb", K, R[k])  # symmetric up to rounding: symmetrised once per block
-        P = P_new if use is None else np.where(use[k], P_new, P)
-        # Innovation z ⊟ x = 2·log(x* ⊗ z), with log's canonical sign (w ≥ 0; copysign counts w = −0
-        # as negative, which only flips an innovation of exactly π rad to its equivalent −π).
-        L = x[_L_INDEX] * _L_SIGN
-        e = einsum("jib,jb->ib", L, z[k])
-        v = e[1:]
-        norm_v = np.sqrt(einsum("ib,ib->b", v, v))
-        angle = np.copysign(np.arctan2(norm_v, np.abs(e[0])), e[0])
-        # x ⊞ K·innov = x ⊗ exp((0, h)), h = K·innov/2.
-        h = einsum("ijb,jb->ib", K, v * (angle / np.maximum(norm_v, 1e-300)))
-        theta = np.sqrt(einsum("ib,ib->b", h, h))
-        exp_h = np.concatenate([np.cos(theta)[None], h * (np.sin(theta) / np.maximum(theta, 1e-300))])
-        x = einsum("ijb,jb->ib", L, exp_h)
-        xs[k] = x
-        Ps[k] = P
-    xs /= np.sqrt(einsum("kib,kib->kb", xs, xs))[:, None]
-    Ps = 0.5 * (Ps + Ps.transpose(0, 2, 1, 3))
-    return xs, Ps, xs[-1].copy(), Ps[-1].copy()
+    B, n = z.shape[0], z.shape[1]
+    qs, Ps = np.empty((B, n, 4)), np.empty((B, n, 3, 3))
+    x_end, P_end = np.empty((B, 4)), np.empty((B, 3, 3))
+    for b in range(B):
+        w1, x1, y1, z1 = x0[b, 0], x0[b, 1], x0[b, 2], x0[b, 3]
+        p00, p01, p02, p11, p12, p22 = P0[b, 0, 0], P0[b, 0, 1], P0[b, 0, 2], P0[b, 1, 1], P0[b, 1, 2], P0[b, 2, 2]
+        for k in range(n):
+            if k > 0 or propagate_first:
+                # x ← normalize(x ⊗ dq), dq = exp(ω·dt/2).
+                step = dt[b, k]  # half the rotation vector, rounded as the reference's from_rotvec(ω·dt)
+                hx, hy, hz = 0.5 * (gyr[b, k, 0] * step), 0.5 * (gyr[b, k, 1] * step), 0.5 * (gyr[b, k, 2] * step)
+                theta = math.sqrt(hx * hx + hy * hy + hz * hz)
+                s = math.sin(theta) / theta if theta > 0.0 else 1.0
+                w2, x2, y2, z2 = math.cos(theta), s * hx, s * hy, s * hz
+                w, a, c, d = (w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                              w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2)
+                norm = math.sqrt(w * w + a * a + c * c + d * d)
+                w1, x1, y1, z1 = w / norm, a / norm, c / norm, d / norm
+                if transport:  # P ← rotᵀ P rot, rot the rotation matrix of dq: M = P rot, then rotᵀ M
+                    r00, r01, r02 = 1 - 2 * (y2 * y2 + z2 * z2), 2 * (x2 * y2 - w2 * z2), 2 * (x2 * z2 + w2 * y2)
+                    r10, r11, r12 = 2 * (x2 * y2 + w2 * z2), 1 - 2 * (x2 * x2 + z2 * z2), 2 * (y2 * z2 - w2 * x2)
+                    r20, r21, r22 = 2 * (x2 * z2 - w2 * y2), 2 * (y2 * z2 + w2 * x2), 1 - 2 * (x2 * x2 + y2 * y2)
+                    m00, m01, m02 = (p00 * r00 + p01 * r10 + p02 * r20, p00 * r01 + p01 * r11 + p02 * r21,
+                                     p00 * r02 + p01 * r12 + p02 * r22)
+                    m10, m11, m12 = (p01 * r00 + p11 * r10 + p12 * r20, p01 * r01 + p11 * r11 + p12 * r21,
+                                     p01 * r02 + p11 * r12 + p12 * r22)
+                    m20, m21, m22 = (p02 * r00 + p12 * r10 + p22 * r20, p02 * r01 + p12 * r11 + p22 * r21,
+                                     p02 * r02 + p12 * r12 + p22 * r22)
+                    p00, p01, p02 = (r00 * m00 + r10 * m10 + r20 * m20, r00 * m01 + r10 * m11 + r20 * m21,
+                                     r00 * m02 + r10 * m12 + r20 * m22)
+                    p11, p12 = r01 * m01 + r11 * m11 + r21 * m21, r01 * m02 + r11 * m12 + r21 * m22
+                    p22 = r02 * m02 + r12 * m12 + r22 * m22
+                p00, p11, p22 = p00 + q_scale, p11 + q_scale, p22 + q_scale
+            if use[b, k]:
+                # K = P (P + R)⁻¹ = P adj(S) / det(S).
+                r00, r01, r02 = r_scale * R[b, k, 0, 0], r_scale * R[b, k, 0, 1], r_scale * R[b, k, 0, 2]
+                r11, r12, r22 = r_scale * R[b, k, 1, 1], r_scale * R[b, k, 1, 2], r_scale * R[b, k, 2, 2]
+                s00, s01, s02, s11, s12, s22 = p00 + r00, p01 + r01, p02 + r02, p11 + r11, p12 + r12, p22 + r22
+                a00, a01, a02 = s11 * s22 - s12 * s12, s02 * s12 - s01 * s22, s01 * s12 - s02 * s11
+                a11, a12, a22 = s00 * s22 - s02 * s02, s01 * s02 - s00 * s12, s00 * s11 - s01 * s01
+                i = 1.0 / (s00 * a00 + s01 * a01 + s02 * a02)
+                k00, k01, k02 = ((p00 * a00 + p01 * a01 + p02 * a02) * i, (p00 * a01 + p01 * a11 + p02 * a12) * i,
+                                 (p00 * a02 + p01 * a12 + p02 * a22) * i)
+                k10, k11, k12 = ((p01 * a00 + p11 * a01 + p12 * a02) * i, (p01 * a01 + p11 * a11 + p12 * a12) * i,
+                                 (p01 * a02 + p11 * a12 + p12 * a22) * i)
+                k20, k21, k22 = ((p02 * a00 + p12 * a01 + p22 * a02) * i, (p02 * a01 + p12 * a11 + p22 * a12) * i,
+                                 (p02 * a02 + p12 * a12 + p22 * a22) * i)
+                # Innovation z ⊟ x = 2·log(x* ⊗ z), with log's canonical sign (w ≥ 0).
+                w2, x2, y2, z2 = z[b, k, 0], z[b, k, 1], z[b, k, 2], z[b, k, 3]
+                w, ex, ey, ez = (w1 * w2 + x1 * x2 + y1 * y2 + z1 * z2, w1 * x2 - x1 * w2 - y1 * z2 + z1 * y2,
+                                 w1 * y2 + x1 * z2 - y1 * w2 - z1 * x2, w1 * z2 - x1 * y2 + y1 * x2 - z1 * w2)
+                if w < 0.0:
+                    w, ex, ey, ez = -w, -ex, -ey, -ez
+                norm_v = math.sqrt(ex * ex + ey * ey + ez * ez)
+                ratio = math.atan2(norm_v, w) / norm_v if norm_v > 0.0 else 1.0 / w  # = innovation / (2 v)
+                vx, vy, vz = ratio * ex, ratio * ey, ratio * ez
+                # x ← x ⊞ K·innovation = x ⊗ exp((0, h)), h = K·innovation/2.
+                hx, hy, hz = (k00 * vx + k01 * vy + k02 * vz, k10 * vx + k11 * vy + k12 * vz,
+                              k20 * vx + k21 * vy + k22 * vz)
+                theta = math.sqrt(hx * hx + hy * hy + hz * hz)
+                s = math.sin(theta) / theta if theta > 0.0 else 1.0
+                w2, x2, y2, z2 = math.cos(theta), s * hx, s * hy, s * hz
+                w1, x1, y1, z1 = (w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                                  w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2)
+                # P ← K R (= (I − K) P for this K; no cancellation when R ≪ P), its upper triangle.
+                p00, p01, p02 = (k00 * r00 + k01 * r01 + k02 * r02, k00 * r01 + k01 * r11 + k02 * r12,
+                                 k00 * r02 + k01 * r12 + k02 * r22)
+                p11, p12 = k10 * r01 + k11 * r11 + k12 * r12, k10 * r02 + k11 * r12 + k12 * r22
+                p22 = k20 * r02 + k21 * r12 + k22 * r22
+            qs[b, k, 0], qs[b, k, 1], qs[b, k, 2], qs[b, k, 3] = w1, x1, y1, z1
+            Ps[b, k, 0, 0], Ps[b, k, 0, 1], Ps[b, k, 0, 2] = p00, p01, p02
+            Ps[b, k, 1, 0], Ps[b, k, 1, 1], Ps[b, k, 1, 2] = p01, p11, p12
+            Ps[b, k, 2, 0], Ps[b, k, 2, 1], Ps[b, k, 2, 2] = p02, p12, p22
+        x_end[b, 0], x_end[b, 1], x_end[b, 2], x_end[b, 3] = w1, x1, y1, z1
+        P_end[b, 0, 0], P_end[b, 0, 1], P_end[b, 0, 2] = p00, p01, p02
+        P_end[b, 1, 0], P_end[b, 1, 1], P_end[b, 1, 2] = p01, p11, p12
+        P_end[b, 2, 0], P_end[b, 2, 1], P_end[b, 2, 2] = p02, p12, p22
+    return qs, Ps, x_end, P_end
 
 
-def _py_exp(hx: float, hy: float, hz: float) -> tuple:
-    """``exp((0, h)) = (cos|h|, sin|h|·h/|h|)``."""
-    theta = math.sqrt(hx * hx + hy * hy + hz * hz)
-    s = math.sin(theta) / theta if theta > 0.0 else 1.0
-    return (math.cos(theta), s * hx, s * hy, s * hz)
+_compiled = None
 
 
-def _py_rotmat(q: tuple) -> tuple:
-    """Row-major rotation matrix (9-tuple) of a unit quaternion."""
-    w, x, y, z = q
-    return (1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
-            2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
-            2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y))
+def _kernel():
+    """:func:`_filter` compiled by numba on first use (numba is imported only then: most users of this
+    module never need it). ``cache=True`` stores the machine code in ``__pycache__``, so later
+    processes load it instead of compiling."""
+    global _compiled
+    if _compiled is None:
+        import numba
 
-
-def _py_predict(x, P, dq, rot, q_scale: float) -> tuple[tuple, tuple]:
-    """``x ← normalize(x ⊗ dq)``, ``P ← (rotᵀ P rot) + Q``."""
-    w1, x1, y1, z1 = x
-    w2, x2, y2, z2 = dq
-    w, a, b, c = (w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                  w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2)
-    n = math.sqrt(w * w + a * a + b * b + c * c)
-    p00, p01, p02, p11, p12, p22 = P
-    if rot is not None:
-        r00, r01, r02, r10, r11, r12, r20, r21, r22 = rot
-        # M = P rot, then the upper triangle of rotᵀ M.
-        m00, m01, m02 = (p00 * r00 + p01 * r10 + p02 * r20, p00 * r01 + p01 * r11 + p02 * r21,
-                         p00 * r02 + p01 * r12 + p02 * r22)
-        m10, m11, m12 = (p01 * r00 + p11 * r10 + p12 * r20, p01 * r01 + p11 * r11 + p12 * r21,
-                         p01 * r02 + p11 * r12 + p12 * r22)
-        m20, m21, m22 = (p02 * r00 + p12 * r10 + p22 * r20, p02 * r01 + p12 * r11 + p22 * r21,
-                         p02 * r02 + p12 * r12 + p22 * r22)
-        p00, p01, p02 = (r00 * m00 + r10 * m10 + r20 * m20, r00 * m01 + r10 * m11 + r20 * m21,
-                         r00 * m02 + r10 * m12 + r20 * m22)
-        p11, p12 = r01 * m01 + r11 * m11 + r21 * m21, r01 * m02 + r11 * m12 + r21 * m22
-        p22 = r02 * m02 + r12 * m12 + r22 * m22
-    return (w / n, a / n, b / n, c / n), (p00 + q_scale, p01, p02, p11 + q_scale, p12, p22 + q_scale)
-
-
-def _py_update(x, P, z, R) -> tuple[tuple, tuple]:
-    """``K = P (P + R)⁻¹``, ``x ← x ⊞ K (z ⊟ x)``, ``P ← K R``."""
-    p00, p01, p02, p11, p12, p22 = P
-    r00, r01, r02, r11, r12, r22 = R
-    s00, s01, s02, s11, s12, s22 = p00 + r00, p01 + r01, p02 + r02, p11 + r11, p12 + r12, p22 + r22
-    a00, a01, a02 = s11 * s22 - s12 * s12, s02 * s12 - s01 * s22, s01 * s12 - s02 * s11  # adj(S)
-    a11, a12, a22 = s00 * s22 - s02 * s02, s01 * s02 - s00 * s12, s00 * s11 - s01 * s01
-    i = 1.0 / (s00 * a00 + s01 * a01 + s02 * a02)  # 1 / det(S); K = P adj(S) / det(S)
-    k00, k01, k02 = ((p00 * a00 + p01 * a01 + p02 * a02) * i, (p00 * a01 + p01 * a11 + p02 * a12) * i,
-                     (p00 * a02 + p01 * a12 + p02 * a22) * i)
-    k10, k11, k12 = ((p01 * a00 + p11 * a01 + p12 * a02) * i, (p01 * a01 + p11 * a11 + p12 * a12) * i,
-                     (p01 * a02 + p11 * a12 + p12 * a22) * i)
-    k20, k21, k22 = ((p02 * a00 + p12 * a01 + p22 * a02) * i, (p02 * a01 + p12 * a11 + p22 * a12) * i,
-                     (p02 * a02 + p12 * a12 + p22 * a22) * i)
-    # Innovation z ⊟ x = 2·log(x* ⊗ z), with log's canonical sign (w ≥ 0).
-    w1, x1, y1, z1 = x
-    w2, x2, y2, z2 = z
-    w, ex, ey, ez = (w1 * w2 + x1 * x2 + y1 * y2 + z1 * z2, w1 * x2 - x1 * w2 - y1 * z2 + z1 * y2,
-                     w1 * y2 + x1 * z2 - y1 * w2 - z1 * x2, w1 * z2 - x1 * y2 + y1 * x2 - z1 * w2)
-    if w < 0.0:
-        w, ex, ey, ez = -w, -ex, -ey, -ez
-    norm_v = math.sqrt(ex * ex + ey * ey + ez * ez)
-    r = math.atan2(norm_v, w) / norm_v if norm_v > 0.0 else 1.0 / w  # = innovation / (2 v)
-    vx, vy, vz = r * ex, r * ey, r * ez
-    # x ⊞ K·innov = x ⊗ exp((0, h)), h = K·innov/2.
-    w2, x2, y2, z2 = _py_exp(k00 * vx + k01 * vy + k02 * vz, k10 * vx + k11 * vy + k12 * vz,
-                             k20 * vx + k21 * vy + k22 * vz)
-    x = (w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-         w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2)
-    P = (k00 * r00 + k01 * r01 + k02 * r02, k00 * r01 + k01 * r11 + k02 * r12, k00 * r02 + k01 * r12 + k02 * r22,
-         k10 * r01 + k11 * r11 + k12 * r12, k10 * r02 + k11 * r12 + k12 * r22, k20 * r02 + k21 * r12 + k22 * r22)
-    return x, P
-
-
-def _filter_python(x: tuple, P: tuple, dq: list, rot: Optional[list], z: list, R: list, use: Optional[list],
-                   q_scale: float, propagate_first: bool):
-    """The recursion for one trajectory on Python floats (lists over the block's steps; ``R`` as
-    upper triangles). Returns the block's orientations, covariances (upper triangles) and the final state."""
-    xs, Ps = [], []
-    for k in range(len(z)):
-        if k or propagate_first:
-            x, P = _py_predict(x, P, dq[k], None if rot is None else rot[k], q_scale)
-        if use is None or use[k]:
-            x, P = _py_update(x, P, z[k], R[k])
-        xs.append(x)
-        Ps.append(P)
-    return xs, Ps, x, P
+        _compiled = numba.njit(cache=True, nogil=True)(_filter)
+    return _compiled
