@@ -50,7 +50,7 @@ def assert_same_filter_output(got, want, atol_rad=1e-5):
     np.testing.assert_allclose(P, P_ref, rtol=1e-4, atol=1e-9)
 
 
-@pytest.mark.parametrize("count", [3, 11])  # EKF batches below / above the numpy recursion's threshold
+@pytest.mark.parametrize("count", [3, 11])  # batches of several sizes, padded to the longest
 def test_many_equals_one_at_a_time_in_the_given_order(predictor, count):
     rng = np.random.default_rng(count)
     trajectories = [make_trajectory(int(n), seed=i, building=1 + i % 2)
