@@ -12,7 +12,7 @@ DATA_CLI := $(PY) -m idol_lightning.cli.data
 # Torch threads for training: one is fastest for these small LSTMs on a shared 2-core machine.
 THREADS ?= 1
 
-.PHONY: install train test test-all data validate realism sweep bench table1-runs table1 table1-cross-device ablation-magnetometer ablation-tbptt broad broad-finetune position position-inputs table2 table3 table4 ablation-curriculum reproduce report clean help
+.PHONY: install train test test-all data validate realism sweep bench table1-runs table1 table1-cross-device ablation-magnetometer ablation-tbptt broad broad-finetune broad-augmented position position-inputs table2 table3 table4 ablation-curriculum reproduce report clean help
 
 help:  ## list the targets
 	@grep -E '^[a-z0-9_-]+:.*##' $(MAKEFILE_LIST) | sed 's/:.*##/\t/'
@@ -98,6 +98,11 @@ broad-finetune: install  ## BROAD: OrientNet from scratch (make broad's run) aga
 	@$(call train_cell_at,outputs/broad/orientnet,+experiment=orientnet_broad)
 	@$(call train_cell_at,outputs/broad/orientnet_finetune,+experiment=orientnet_broad_finetune task.init_from=$(PRETRAINED))
 	$(PY) -m idol_lightning.cli.tables --spec conf/tables/broad_finetune.yaml --orientnet-runs outputs/broad/orientnet --out outputs/broad/finetune
+
+broad-augmented: install  ## BROAD: OrientNet from scratch (make broad's run) against the same trained with yaw + time-warp augmentation of its training windows (+experiment=orientnet_broad_augmented), alone and with the EKF
+	@$(call train_cell_at,outputs/broad/orientnet,+experiment=orientnet_broad)
+	@$(call train_cell_at,outputs/broad/orientnet_augmented,+experiment=orientnet_broad_augmented)
+	$(PY) -m idol_lightning.cli.tables --spec conf/tables/broad_augmented.yaml --orientnet-runs outputs/broad/orientnet --out outputs/broad/augmented
 
 POS := outputs/position/$(PRESET)
 # Position models: the folder of their runs (outputs/position/PRESET/MODEL/<building>) and their experiment.

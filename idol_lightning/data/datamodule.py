@@ -17,6 +17,8 @@ samples), applied to every trajectory of that building, and saved in the checkpo
 (:class:`~idol_lightning.calibration.per_recording.RecordingCalibrator`, options
 ``recording_calibration``): right when the recordings come from different phones; the checkpoint
 then records the mode and its options, so that inference calibrates each new file itself.
+``augmentation`` (default off) turns and time-warps the training windows, and those only
+(:mod:`~idol_lightning.data.orientation_augmentation`).
 """
 from __future__ import annotations
 
@@ -33,6 +35,13 @@ from idol_lightning.calibration.magnetometer import MagCalibration, fit_calibrat
 from idol_lightning.calibration.per_recording import RecordingCalibrator
 from idol_lightning.config_schema import ConfigError
 from idol_lightning.data.features import orientation_inputs, valid_orientation_mask
+from idol_lightning.data.orientation_augmentation import (
+    AugmentationConfig,
+    AugmentationSampler,
+    AugmentedWindowDataset,
+    SiteField,
+    fill_truth_gaps,
+)
 from idol_lightning.data.stateful_windows import StatefulWindowDataset, StatefulWindowSampler
 from idol_lightning.data.trajectory import Trajectory
 from idol_lightning.data.validation import DataError
@@ -102,6 +111,11 @@ class OrientationDataModule(L.LightningDataModule):
     the LSTM state carried between batches: :mod:`~idol_lightning.data.stateful_windows`; ``stride``
     unused). ``seed`` fixes the stateful order per epoch (the random order is
     :class:`~idol_lightning.utils.resumable_sampler.DeterministicResume`'s, from the same run seed).
+
+    ``augmentation`` (``{yaw: bool, time_warp: [s_min, s_max] | null}``, None: off) augments the
+    training windows (random sampling only): each turned about the vertical with the building and/or
+    played at a random speed, drawn from ``(seed, epoch, window)``
+    (:mod:`~idol_lightning.data.orientation_augmentation`); validation and test are never augmented.
     """
 
     def __init__(
@@ -126,6 +140,7 @@ class OrientationDataModule(L.LightningDataModule):
         reader: Optional[dict] = None,
         calibration: Literal["auto", "all", "recording", "none"] = "auto",
         recording_calibration: Optional[dict] = None,
+        augmentation: Optional[dict] = None,
     ) -> None:
         super().__init__()
         if root is None:
@@ -136,6 +151,12 @@ class OrientationDataModule(L.LightningDataModule):
         if calibration not in (*CALIBRATION_MODES, "checkpoint"):  # checkpoint: JointDataModule's
             raise ConfigError(f"data.calibration={calibration!r}: choose one of {', '.join(CALIBRATION_MODES)}")
         recording_calibration = _plain(recording_calibration)
+        augmentation = _plain(augmentation)
+        self._augmentation = AugmentationConfig.from_dict(augmentation)
+        if self._augmentation.enabled and sampling != "random":
+            raise ConfigError(f"data.augmentation needs data.sampling=random (got {sampling!r}: the stateful "
+                              f"order carries the LSTM state between consecutive windows, which a per-window "
+                              f"turn or speed would break)")
         self._recording = RecordingCalibrator.from_dict(recording_calibration)
         self._recording_calibrations: dict[str, MagCalibration] = {}  # calibration=recording's, by trajectory name
         # Plain containers only, so checkpoints load with torch's weights_only (Hydra passes OmegaConf ones).
@@ -149,6 +170,8 @@ class OrientationDataModule(L.LightningDataModule):
         self.test_trajectories: list[Trajectory] = []
         self._train_set: Optional[WindowDataset] = None
         self._train_batch_size: Optional[int] = None  # set_train_window's; None: hparams.batch_size
+        self.site_field: Optional[SiteField] = None  # augmentation's γ and e, estimated on the fit trajectories
+        self._train_truths: Optional[list[np.ndarray]] = None  # augmentation's truth per fit trajectory, gaps filled
         self._loaded = False
 
     # ----------------------------------------------------------------------------- loading
@@ -332,6 +355,8 @@ class OrientationDataModule(L.LightningDataModule):
         batch_size = hp.batch_size if self._train_batch_size is None else self._train_batch_size
         if hp.sampling == "stateful":
             return self._stateful_loader(batch_size)
+        if self._augmentation.enabled:
+            return self._augmented_loader(batch_size)
         return DataLoader(self.train_set, batch_size=batch_size, shuffle=True, drop_last=False,
                           num_workers=hp.num_workers, pin_memory=hp.pin_memory,
                           persistent_workers=hp.num_workers > 0)
@@ -349,6 +374,23 @@ class OrientationDataModule(L.LightningDataModule):
                  sampler.rows, sampler.steps, windows.window, sampler.steps * windows.window)
         return DataLoader(StatefulWindowDataset(windows), batch_size=sampler.rows, sampler=sampler, drop_last=False,
                           num_workers=hp.num_workers, pin_memory=hp.pin_memory,
+                          persistent_workers=hp.num_workers > 0)
+
+    def _augmented_loader(self, batch_size: int) -> DataLoader:
+        """``augmentation``: the training windows augmented, in :class:`AugmentationSampler`'s order (the
+        ``(seed, epoch)`` order of the plain loader under DeterministicResume, each index tagged with
+        its epoch)."""
+        hp = self.hparams
+        if self._train_truths is None:
+            self._train_truths = [fill_truth_gaps(t.q_gt, t.gyr, t.t) for t in self.fit_trajectories]
+            self.site_field = SiteField.estimate(self.train_set.arrays["x"], [t.q_gt for t in self.fit_trajectories])
+            log.info("orientation augmentation (yaw %s, time warp %s) on %d fit trajectories; site estimated from "
+                     "them: %s", self._augmentation.yaw, self._augmentation.time_warp, len(self.fit_trajectories),
+                     self.site_field.describe())
+        dataset = AugmentedWindowDataset(self.train_set, self._train_truths, self.site_field, self._augmentation,
+                                         seed=hp.seed)
+        return DataLoader(dataset, batch_size=batch_size, sampler=AugmentationSampler(len(dataset), hp.seed),
+                          drop_last=False, num_workers=hp.num_workers, pin_memory=hp.pin_memory,
                           persistent_workers=hp.num_workers > 0)
 
     def _whole_loader(self, trajectories: list[Trajectory]) -> DataLoader:
