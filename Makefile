@@ -30,7 +30,7 @@ train: install  ## main job: simulate PRESET if absent, train OrientNet, test it
 	OMP_NUM_THREADS=$(THREADS) IDOL_TORCH_THREADS=$(THREADS) WANDB_MODE=offline $(PY) train.py data.simulate.preset=$(PRESET) data.simulate.seed=$(SEED) $(ARGS)
 
 test: install  ## the default test suite (under 10 minutes on 2 cores)
-	WANDB_MODE=disabled $(PY) -m pytest -q
+	WANDB_MODE=disabled $(PY) -m pytest -q --durations=15
 
 test-all: install  ## every test, the slow ones included
 	WANDB_MODE=disabled $(PY) -m pytest -q -m ""
