@@ -295,17 +295,13 @@ def test_stateful_sampling_refuses_augmentation(tiny_root):
         OrientationDataModule(root=str(tiny_root), sampling="stateful", augmentation={"yaw": True})
 
 
-def test_methods_copied_for_the_table_equal_the_originals():
+def test_the_broad_augmented_table_names_the_augmented_runs():
     conf = Path(CONFIG_DIR)
-    original = OmegaConf.to_container(OmegaConf.load(conf / "methods/orientation.yaml"), resolve=True)
+    methods = OmegaConf.to_container(OmegaConf.load(conf / "methods/orientation.yaml"), resolve=True)
     table = OmegaConf.to_container(OmegaConf.load(conf / "tables/broad_augmented.yaml"), resolve=True)
-    copied = OmegaConf.to_container(OmegaConf.load(conf / table["methods_config"]), resolve=True)
-    assert set(table["methods"]) == set(copied)
-    for name in ("vqf", "madgwick", "orientnet", "orientnet_ekf_chosen"):
-        assert copied[name] == original[name], name
+    assert set(table["methods"]) <= set(methods)
     for name in ("orientnet_augmented", "orientnet_ekf_chosen_augmented"):
-        base = name.replace("_augmented", "")
-        assert copied[name] == {**original[base], "runs": "orientnet_augmented"}
+        assert methods[name] == {**methods[name.replace("_augmented", "")], "runs": "orientnet_augmented"}
 
 
 # ----------------------------------------------------------------------- train loops

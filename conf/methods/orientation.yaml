@@ -135,3 +135,9 @@ orientnet_finetuned:           # +experiment=orientnet_broad_finetune: pretraine
 orientnet_ekf_chosen_finetuned:
   <<: *orientnet_ekf_chosen
   runs: orientnet_finetune
+orientnet_augmented:           # +experiment=orientnet_broad_augmented: trained with yaw + time-warp augmentation
+  <<: *orientnet
+  runs: orientnet_augmented
+orientnet_ekf_chosen_augmented:
+  <<: *orientnet_ekf_chosen
+  runs: orientnet_augmented

@@ -9,7 +9,7 @@ kind: orientation
 runs: [orientnet]
 columns: runs
 methods: [vqf, madgwick, orientnet, orientnet_augmented, orientnet_ekf_chosen, orientnet_ekf_chosen_augmented]
-methods_config: methods/orientation_broad_augmented.yaml
+methods_config: methods/orientation.yaml
 metrics: [orient_rmse]
 checkpoint: best
 pooled: false
