@@ -288,7 +288,7 @@ def methods_config():
 def test_methods_config_composes_and_instantiates(checkpoint, caplog):
     cfg = methods_config()
     ablations = {f"{m}_{runs}" for m in ("orientnet", "orientnet_ekf_chosen")
-                 for runs in ("magnetometer_off", "tbptt", "finetuned")}  # rows with runs of their own
+                 for runs in ("magnetometer_off", "tbptt", "finetuned", "augmented")}  # rows with runs of their own
     assert set(cfg) == {"api", "gyro", "madgwick", "mahony", "vqf", "muse", "brossard", "orientnet",
                         "orientnet_ekf", "orientnet_ekf_chosen", "orientnet_ekf_tuned", "orientnet_ekf_bias", *ablations}
     assert all("runs" in cfg[m] for m in ablations)
