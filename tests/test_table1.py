@@ -277,6 +277,7 @@ def test_tables_and_figures_go_to_an_offline_wandb_run(tmp_path, monkeypatch):
     assert any(name.startswith("figures") or "cdf" in name for name in media), media
 
 
+@pytest.mark.slow  # 42 s: trains one more run and makes the ablation table twice (EKF choice grid each time)
 def test_ablation_rows_take_their_own_runs_beside_the_table1_runs(sweeps, table, tiny_root, tmp_path):
     """``runs: NAME`` rows (conf/tables/ablation_magnetometer.yaml as typed, ``only_columns:
     [building1]``): the magnetometer-off rows come from the run under ``orientnet_magnetometer_off/``
