@@ -19,7 +19,7 @@ checkpoint, :meth:`PipelinePredictor.from_joint_checkpoint`): whole trajectories
 to float rounding. :class:`PositionPredictor` is the position net alone.
 
 Streams run their networks in ONNX Runtime by default (``backend="onnxruntime"``,
-:mod:`~idol_lightning.onnx_inference`: exported on the first stream of a predictor, a few seconds);
+:mod:`~idol_lightning.onnx_inference`: exported on the first stream of a predictor, under a second);
 ``backend="torch"`` runs the torch modules. Both give the same outputs to float32 rounding.
 """
 from __future__ import annotations

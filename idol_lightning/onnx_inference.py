@@ -7,8 +7,8 @@ or the BiLSTM, the head and the cumulative sum (position net). The outputs equal
 modules' to float32 rounding (``tests/test_onnx_inference.py``); the speed is in ``make bench``
 (docs/benchmarks.md).
 
-Exporter: the TorchScript-based one (``torch.onnx.export(..., dynamo=False)``), deprecated in
-torch 2.9 but kept through 2.x. The ``torch.export``-based exporter specialises an ``nn.LSTM``'s
+Exporter: the TorchScript-based one (``torch.onnx.export(..., dynamo=False)``), deprecated since
+torch 2.9 and still present in the pinned torch 2.13. The ``torch.export``-based exporter specialises an ``nn.LSTM``'s
 sequence length to the example's (its LSTM decomposition guards on the length), so a stream
 could not take chunks or windows of another length; the TorchScript exporter writes one ONNX
 ``LSTM`` node with the time and batch dimensions dynamic, in well under a second.

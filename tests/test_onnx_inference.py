@@ -52,7 +52,9 @@ def test_predictors_keep_one_session_and_both_backends_agree():
     x, dt = torch.randn(2, 50, 6), torch.full((2, 50), 0.01)
     torch.testing.assert_close(position.relative_positions(x, dt, "onnxruntime"),
                                position.relative_positions(x, dt, "torch"), atol=1e-5, rtol=1e-4)
-    assert position._onnx is not None and position.relative_positions(x, dt) is not None
+    session = position._onnx
+    position.relative_positions(x, dt)  # the default backend, the same session
+    assert session is not None and position._onnx is session
 
 
 def test_unknown_backend_is_a_clear_error():
