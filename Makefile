@@ -12,7 +12,7 @@ DATA_CLI := $(PY) -m idol_lightning.cli.data
 # Torch threads for training: one is fastest for these small LSTMs on a shared 2-core machine.
 THREADS ?= 1
 
-.PHONY: install train test test-all data validate realism sweep bench table1-runs table1 table1-cross-device ablation-magnetometer ablation-tbptt broad broad-finetune broad-augmented position position-inputs table2 table3 table4 ablation-curriculum reproduce report clean help
+.PHONY: install train test test-all data validate realism sweep bench table1-runs table1 table1-cross-device ablation-magnetometer ablation-tbptt broad broad-finetune broad-augmented position position-inputs table2 table3 table4 ablation-curriculum reproduce reproduce-tables report clean help
 
 help:  ## list the targets
 	@grep -E '^[a-z0-9_-]+:.*##' $(MAKEFILE_LIST) | sed 's/:.*##/\t/'
@@ -62,28 +62,65 @@ train_cell = $(call train_cell_at,$(1),$(2) data.simulate.preset=$(PRESET) data.
 
 
 T1 := outputs/table1/$(PRESET)
+POS := outputs/position/$(PRESET)
 # Table 1's training length at paper scale: the paper's 20 epochs (the experiments' 60 are for mini, a sixth of the data).
 T1_ARGS_paper := trainer.max_epochs=20
-table1-runs: install  # OrientNet and Brossard per building, each trained where it has not completed
-	@for b in $(BUILDINGS); do $(call train_cell,$(T1)/orientnet/$$b,+experiment=table1_orientnet building=$$b $(T1_ARGS_$(PRESET))); done
-	@for b in $(BUILDINGS); do $(call train_cell,$(T1)/brossard/$$b,+experiment=table1_brossard building=$$b $(T1_ARGS_$(PRESET))); done
+
+# Training cells: one phony target per run folder, `cell/<folder>`, trained where its status.json does not say
+# completed. Every target below names the cells it reads as prerequisites, so `make -jN` trains independent cells
+# side by side and no cell is trained twice. $(call cell_rule,FOLDER,OVERRIDES) defines cell/FOLDER.
+define cell_rule
+.PHONY: cell/$(1)
+cell/$(1): install
+	@$$(call train_cell,$(1),$(2))
+endef
+# Table 1 and the OrientNet ablations (building 1).
+$(foreach b,b1 b2 b3,$(eval $(call cell_rule,$(T1)/orientnet/$(b),+experiment=table1_orientnet building=$(b) $(T1_ARGS_$(PRESET)))))
+$(foreach b,b1 b2 b3,$(eval $(call cell_rule,$(T1)/brossard/$(b),+experiment=table1_brossard building=$(b) $(T1_ARGS_$(PRESET)))))
+$(eval $(call cell_rule,$(T1)/orientnet_magnetometer_off/b1,+experiment=ablation_magnetometer_off building=b1 $(T1_ARGS_$(PRESET))))
+$(eval $(call cell_rule,$(T1)/orientnet_tbptt/b1,+experiment=table1_orientnet_tbptt building=b1 $(T1_ARGS_$(PRESET))))
+# Position models: the folder of their runs (outputs/position/PRESET/MODEL/<building>) and their experiment.
+MODEL ?= idol
+POSITION_MODELS := idol ionet ronin_lstm ronin_tcn ronin_resnet tlio
+EXPERIMENT_idol := idol_position
+EXPERIMENT_ionet := ionet
+EXPERIMENT_ronin_lstm := ronin_lstm
+EXPERIMENT_ronin_tcn := ronin_tcn
+EXPERIMENT_ronin_resnet := ronin_resnet
+EXPERIMENT_tlio := tlio_position
+EXPERIMENT_idol_fixed_length := idol_position_fixed_length
+# The position runs' budget on mini, sized so that make reproduce PRESET=mini fits in 90 min on 2 cores: training
+# windows 2.5x farther apart than the experiments' (which follow the papers: IDOL every 200 samples, the baselines
+# every 10), with the same epochs, curriculum and schedules. Other presets train the experiments as written.
+POS_ARGS_mini_idol := data.stride=500
+POS_ARGS_mini_idol_fixed_length := data.stride=500
+$(foreach m,ionet ronin_lstm ronin_tcn ronin_resnet tlio,$(eval POS_ARGS_mini_$(m) := data.stride=25))
+$(foreach m,$(POSITION_MODELS) idol_fixed_length,$(foreach b,b1 b2 b3,$(eval $(call cell_rule,$(POS)/$(m)/$(b),+experiment=$(EXPERIMENT_$(m)) building=$(b) subjects=all $(POS_ARGS_$(PRESET)_$(m))))))
+
+T1_CELLS = $(foreach b,$(BUILDINGS),cell/$(T1)/orientnet/$(b) cell/$(T1)/brossard/$(b))
+ORIENTNET_CELLS := $(foreach b,b1 b2 b3,cell/$(T1)/orientnet/$(b))
+# The position runs each table reads (IONet only in building 1: Table 2 is its only table, as in the paper).
+TABLE2_CELLS := cell/$(T1)/orientnet/b1 $(foreach m,$(POSITION_MODELS),cell/$(POS)/$(m)/b1)
+TABLE3_CELLS := $(ORIENTNET_CELLS) $(foreach m,idol ronin_lstm ronin_tcn ronin_resnet tlio,$(foreach b,b1 b2 b3,cell/$(POS)/$(m)/$(b)))
+TABLE4_CELLS := cell/$(T1)/orientnet/b1 $(foreach m,ronin_lstm ronin_tcn ronin_resnet tlio,cell/$(POS)/$(m)/b1)
+CURRICULUM_CELLS := cell/$(POS)/idol/b1 cell/$(POS)/idol_fixed_length/b1
+MAGNETOMETER_CELLS := cell/$(T1)/orientnet/b1 cell/$(T1)/orientnet_magnetometer_off/b1
+TBPTT_CELLS := cell/$(T1)/orientnet/b1 cell/$(T1)/orientnet_tbptt/b1
+
+table1-runs: $(T1_CELLS)  # OrientNet and Brossard per building (BUILDINGS), each trained where it has not completed
 
 table1: table1-runs  ## Table 1: OrientNet and Brossard per building (trained where absent), every orientation method, markdown + CSV in outputs/table1/PRESET
 	$(EVAL) table1 --orientnet-runs $(T1)/orientnet --brossard-runs $(T1)/brossard --out $(T1) --cross-building
 
 CROSS := outputs/table1/$(PRESET)-phones_unseen
-table1-cross-device: install  ## Table 1's cross-device column: OrientNet trained on building 1's known subjects' phones, tested on unknown subjects with phone models never seen in training, every recording calibrated from its own readings
-	@$(call train_cell,$(CROSS)/orientnet/b1,+experiment=table1_orientnet_cross_device building=b1 $(T1_ARGS_$(PRESET)))
+$(eval $(call cell_rule,$(CROSS)/orientnet/b1,+experiment=table1_orientnet_cross_device building=b1 $(T1_ARGS_$(PRESET))))
+table1-cross-device: cell/$(CROSS)/orientnet/b1  ## Table 1's cross-device column: OrientNet trained on building 1's known subjects' phones, tested on unknown subjects with phone models never seen in training, every recording calibrated from its own readings
 	$(EVAL) table1 --orientnet-runs $(CROSS)/orientnet --out $(CROSS)
 
-ablation-magnetometer: install  ## OrientNet with and without the magnetometer input in building 1 (Table 1's run and +experiment=ablation_magnetometer_off), alone and with the EKF
-	@$(call train_cell,$(T1)/orientnet/b1,+experiment=table1_orientnet building=b1 $(T1_ARGS_$(PRESET)))
-	@$(call train_cell,$(T1)/orientnet_magnetometer_off/b1,+experiment=ablation_magnetometer_off building=b1 $(T1_ARGS_$(PRESET)))
+ablation-magnetometer: $(MAGNETOMETER_CELLS)  ## OrientNet with and without the magnetometer input in building 1 (Table 1's run and +experiment=ablation_magnetometer_off), alone and with the EKF
 	$(PY) -m idol_lightning.cli.tables --spec conf/tables/ablation_magnetometer.yaml --orientnet-runs $(T1)/orientnet --out $(T1)/ablation_magnetometer
 
-ablation-tbptt: install  ## OrientNet trained with its LSTM state carried across windows (truncated BPTT) against Table 1's independent windows, building 1; then each run's memory diagnostic
-	@$(call train_cell,$(T1)/orientnet/b1,+experiment=table1_orientnet building=b1 $(T1_ARGS_$(PRESET)))
-	@$(call train_cell,$(T1)/orientnet_tbptt/b1,+experiment=table1_orientnet_tbptt building=b1 $(T1_ARGS_$(PRESET)))
+ablation-tbptt: $(TBPTT_CELLS)  ## OrientNet trained with its LSTM state carried across windows (truncated BPTT) against Table 1's independent windows, building 1; then each run's memory diagnostic
 	$(PY) -m idol_lightning.cli.tables --spec conf/tables/ablation_tbptt.yaml --orientnet-runs $(T1)/orientnet --out $(T1)/ablation_tbptt
 	$(EVAL) table1 --orientnet-runs $(T1)/orientnet_tbptt --methods orientnet --out $(T1)/ablation_tbptt/diagnostics_tbptt --no-wandb
 
@@ -104,58 +141,70 @@ broad-augmented: install  ## BROAD: OrientNet from scratch (make broad's run) ag
 	@$(call train_cell_at,outputs/broad/orientnet_augmented,+experiment=orientnet_broad_augmented)
 	$(PY) -m idol_lightning.cli.tables --spec conf/tables/broad_augmented.yaml --orientnet-runs outputs/broad/orientnet --out outputs/broad/augmented
 
-POS := outputs/position/$(PRESET)
-# Position models: the folder of their runs (outputs/position/PRESET/MODEL/<building>) and their experiment.
-MODEL ?= idol
-POSITION_MODELS := idol ionet ronin_lstm ronin_tcn ronin_resnet tlio
-EXPERIMENT_idol := idol_position
-EXPERIMENT_ionet := ionet
-EXPERIMENT_ronin_lstm := ronin_lstm
-EXPERIMENT_ronin_tcn := ronin_tcn
-EXPERIMENT_ronin_resnet := ronin_resnet
-EXPERIMENT_tlio := tlio_position
-EXPERIMENT_idol_fixed_length := idol_position_fixed_length
-position: install  ## a position model per building (MODEL=idol|ionet|ronin_lstm|ronin_tcn|ronin_resnet|tlio; ground-truth orientation), runs in outputs/position/PRESET/MODEL/<building>, each trained where it has not completed
-	@test -n "$(EXPERIMENT_$(MODEL))" || { echo "make position: unknown MODEL=$(MODEL); choose from $(POSITION_MODELS) idol_fixed_length" >&2; exit 2; }
-	@for b in $(BUILDINGS); do $(call train_cell,$(POS)/$(MODEL)/$$b,+experiment=$(EXPERIMENT_$(MODEL)) building=$$b subjects=all); done
+ifneq ($(filter position,$(MAKECMDGOALS)),)
+ifeq ($(EXPERIMENT_$(MODEL)),)
+$(error make position: unknown MODEL=$(MODEL); choose from $(POSITION_MODELS) idol_fixed_length)
+endif
+endif
+position: $(foreach b,$(BUILDINGS),cell/$(POS)/$(MODEL)/$(b))  ## a position model per building (MODEL=idol|ionet|ronin_lstm|ronin_tcn|ronin_resnet|tlio; ground-truth orientation), runs in outputs/position/PRESET/MODEL/<building>, each trained where it has not completed
 
-position-inputs: install  # the runs Tables 2–4 read: Table 1's OrientNet runs (the learned orientation) and every position model, each trained where absent
-	@for b in $(BUILDINGS); do $(call train_cell,$(T1)/orientnet/$$b,+experiment=table1_orientnet building=$$b $(T1_ARGS_$(PRESET))); done
-	@for model in $(POSITION_MODELS); do $(MAKE) --no-print-directory position MODEL=$$model PRESET=$(PRESET) SEED=$(SEED) || exit 1; done
+position-inputs: $(sort $(TABLE2_CELLS) $(TABLE3_CELLS) $(TABLE4_CELLS))  # the runs Tables 2–4 read: Table 1's OrientNet runs (the learned orientation) and the position models, each trained where absent
 
 TABLE = $(PY) -m idol_lightning.cli.tables --position-runs $(POS) --orientation-runs $(T1)/orientnet
-table2: position-inputs  ## Table 2: position error in building 1, known vs unknown subjects (trains the OrientNet and position runs if absent)
+table2: $(TABLE2_CELLS)  ## Table 2: position error in building 1, known vs unknown subjects (trains the OrientNet and position runs if absent)
 	$(TABLE) --spec conf/tables/table2.yaml --out $(POS)/table2
 
-table3: position-inputs  ## Table 3: position error per building, separately trained (trains the runs if absent)
+table3: $(TABLE3_CELLS)  ## Table 3: position error per building, separately trained (trains the runs if absent)
 	$(TABLE) --spec conf/tables/table3.yaml --out $(POS)/table3
 
-table4: position-inputs  ## Table 4: R-LSTM, R-TCN, R-ResNet, TLIO in building 1 with API, learned and ground-truth orientation
+table4: $(TABLE4_CELLS)  ## Table 4: R-LSTM, R-TCN, R-ResNet, TLIO in building 1 with API, learned and ground-truth orientation
 	$(TABLE) --spec conf/tables/table4.yaml --out $(POS)/table4
 
-ablation-curriculum: install  ## IDOL's position net in building 1 with and without the curriculum, same sample budget
-	@$(call train_cell,$(POS)/idol/b1,+experiment=idol_position building=b1 subjects=all)
-	@$(call train_cell,$(POS)/idol_fixed_length/b1,+experiment=idol_position_fixed_length building=b1 subjects=all)
+ablation-curriculum: $(CURRICULUM_CELLS)  ## IDOL's position net in building 1 with and without the curriculum, same sample budget
 	$(TABLE) --spec conf/tables/ablation_curriculum.yaml --out $(POS)/ablation_curriculum
 
 REPORT_DIR := outputs/report/$(PRESET)
-# $(call timed,NAME,DONE,TARGET): make TARGET unless its output DONE exists (FORCE=1 remakes), appending its wall time
-define timed
-@mkdir -p $(REPORT_DIR); if [ -z "$(FORCE)" ] && [ -e $(2) ]; then echo "$(1): done ($(2); FORCE=1 remakes)"; \
-else start=$$(date +%s); $(MAKE) --no-print-directory $(3) PRESET=$(PRESET) SEED=$(SEED) || exit $$?; \
-echo "{\"target\": \"$(1)\", \"seconds\": $$(( $$(date +%s) - start ))}" >> $(REPORT_DIR)/wall_times.jsonl; fi
+# make reproduce runs JOBS cells or tables at once (one torch thread each): 2 on this 2-core machine.
+JOBS ?= 2
+# The tables of make reproduce: the make target, the file it writes, and the cells it reads.
+REPRODUCED := table1 table2 table3 table4 ablation-curriculum ablation-magnetometer ablation-tbptt
+DONE_table1 = $(T1)/table1.csv
+DONE_table2 = $(POS)/table2/table2.csv
+DONE_table3 = $(POS)/table3/table3.csv
+DONE_table4 = $(POS)/table4/table4.csv
+DONE_ablation-curriculum = $(POS)/ablation_curriculum/ablation_curriculum.csv
+DONE_ablation-magnetometer = $(T1)/ablation_magnetometer/ablation_magnetometer.csv
+DONE_ablation-tbptt = $(T1)/ablation_tbptt/ablation_tbptt.csv
+CELLS_table1 = $(T1_CELLS)
+CELLS_table2 = $(TABLE2_CELLS)
+CELLS_table3 = $(TABLE3_CELLS)
+CELLS_table4 = $(TABLE4_CELLS)
+CELLS_ablation-curriculum = $(CURRICULUM_CELLS)
+CELLS_ablation-magnetometer = $(MAGNETOMETER_CELLS)
+CELLS_ablation-tbptt = $(TBPTT_CELLS)
+# Every cell of the reproduction, the longest first: make -j starts them in this order and the tables after them,
+# so that the last jobs to finish are short ones.
+REPRODUCE_CELLS := $(foreach b,b1 b2 b3,cell/$(POS)/idol/$(b)) cell/$(T1)/orientnet/b1 cell/$(POS)/idol_fixed_length/b1 \
+	cell/$(T1)/orientnet_magnetometer_off/b1 cell/$(T1)/orientnet_tbptt/b1 \
+	$(foreach m,ronin_tcn ronin_lstm tlio ronin_resnet,$(foreach b,b1 b2 b3,cell/$(POS)/$(m)/$(b))) cell/$(POS)/ionet/b1 \
+	cell/$(T1)/orientnet/b2 cell/$(T1)/orientnet/b3 $(foreach b,b1 b2 b3,cell/$(T1)/brossard/$(b))
+# reproduced/NAME: the table NAME made (after its cells) unless its file exists (FORCE=1 remakes it), its wall time
+# appended to wall_times.jsonl. The table's own make runs with FORCE= so that FORCE=1 trains each cell once.
+define reproduced_rule
+.PHONY: reproduced/$(1)
+reproduced/$(1): $$(CELLS_$(1))
+	@mkdir -p $$(REPORT_DIR); if [ -z "$$(FORCE)" ] && [ -e $$(DONE_$(1)) ]; then echo "$(1): done ($$(DONE_$(1)); FORCE=1 remakes)"; \
+	else start=$$$$(date +%s); $$(MAKE) --no-print-directory $(1) PRESET=$$(PRESET) SEED=$$(SEED) FORCE= || exit $$$$?; \
+	echo "{\"target\": \"$(1)\", \"seconds\": $$$$(( $$$$(date +%s) - start ))}" >> $$(REPORT_DIR)/wall_times.jsonl; fi
 endef
-reproduce: install  ## every table of the paper and the ablations on PRESET (cells that exist are kept; FORCE=1 redoes them), then make report
-	$(call timed,table1,$(T1)/table1.csv,table1)
-	$(call timed,position-inputs,$(POS)/.inputs-done,position-inputs)
-	@touch $(POS)/.inputs-done
-	$(call timed,table2,$(POS)/table2/table2.csv,table2)
-	$(call timed,table3,$(POS)/table3/table3.csv,table3)
-	$(call timed,table4,$(POS)/table4/table4.csv,table4)
-	$(call timed,ablation-curriculum,$(POS)/ablation_curriculum/ablation_curriculum.csv,ablation-curriculum)
-	$(call timed,ablation-magnetometer,$(T1)/ablation_magnetometer/ablation_magnetometer.csv,ablation-magnetometer)
-	$(call timed,ablation-tbptt,$(T1)/ablation_tbptt/ablation_tbptt.csv,ablation-tbptt)
-	@$(MAKE) --no-print-directory report PRESET=$(PRESET)
+$(foreach t,$(REPRODUCED),$(eval $(call reproduced_rule,$(t))))
+reproduce-tables: $(REPRODUCE_CELLS) $(addprefix reproduced/,$(REPRODUCED))
+
+reproduce: install  ## every table of the paper and the ablations on PRESET, JOBS cells at once (cells and tables that exist are kept; FORCE=1 redoes them), then make report
+	@mkdir -p $(REPORT_DIR); start=$$(date +%s); status=0; \
+	$(MAKE) --no-print-directory -k -j$(JOBS) reproduce-tables PRESET=$(PRESET) SEED=$(SEED) || status=$$?; \
+	echo "{\"target\": \"reproduce (all, $(JOBS) jobs)\", \"seconds\": $$(( $$(date +%s) - start ))}" >> $(REPORT_DIR)/wall_times.jsonl; \
+	$(MAKE) --no-print-directory report PRESET=$(PRESET) || status=$$?; exit $$status
 
 report: install  ## REPORT.md of PRESET from the tables make reproduce wrote (outputs/report/PRESET; PRESET=mini also docs/REPORT.md)
 	$(EVAL) report --preset $(PRESET) --out $(REPORT_DIR)/REPORT.md --wall-times $(REPORT_DIR)/wall_times.jsonl

@@ -1,0 +1,132 @@
+"""The Makefile's dependency graph, run for real with a stub interpreter: ``make -j2 reproduce-tables``
+trains every cell exactly once (never two processes on one run folder), makes each table after the cells
+it reads, trains IONet only where a table reads it, and on a second call trains nothing; ``FORCE=1``
+retrains each cell once more, not once per table that reads it.
+
+The stub stands in for ``.venv/bin/python`` (``PY=...``, as a user could pass another interpreter): it
+logs each call, marks a ``train.py`` run folder completed and writes each table's ``--out`` CSV.
+"""
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+from collections import Counter
+from pathlib import Path
+
+import pytest
+
+from test_position_tables import _project_copy
+
+STUB = r"""#!/usr/bin/env bash
+# Stub python: log the call; train.py marks its run folder completed; a table CLI writes <out>/<name>.csv.
+echo "$$ start $*" >> "$STUB_LOG"
+sleep 0.2
+args=("$@")
+for ((i = 0; i < ${#args[@]}; i++)); do
+  a=${args[$i]}
+  case $a in
+    hydra.run.dir=*) d=${a#hydra.run.dir=}; mkdir -p "$d"; echo '{"state": "completed"}' > "$d/status.json" ;;
+    --out) out=${args[$((i + 1))]} ;;
+    --spec) spec=${args[$((i + 1))]} ;;
+  esac
+done
+if [ -n "$out" ]; then
+  mkdir -p "$out"
+  if [ -n "$spec" ]; then name=$(basename "$spec" .yaml); else name=table1; fi
+  touch "$out/$name.csv"
+fi
+echo "$$ end" >> "$STUB_LOG"
+"""
+
+
+def _make(project: Path, log: Path, *args: str) -> subprocess.CompletedProcess:
+    stub = project / "stub-python"
+    env = {**os.environ, "STUB_LOG": str(log), "MAKEFLAGS": ""}
+    return subprocess.run(["make", "--no-print-directory", *args, f"PY={stub}", "PRESET=tiny"], cwd=project,
+                          env=env, capture_output=True, text=True, timeout=300)
+
+
+def _calls(log: Path) -> list[str]:
+    """The stub's calls in start order (the ``start`` lines, pid stripped)."""
+    return [line.split(" start ", 1)[1] for line in log.read_text().splitlines() if " start " in line]
+
+
+def _trained_folders(calls: list[str]) -> list[str]:
+    return [re.search(r"hydra\.run\.dir=(\S+)", c).group(1) for c in calls if c.startswith("train.py")]
+
+
+@pytest.fixture
+def project(tmp_path):
+    project = _project_copy(tmp_path / "project")
+    stub = project / "stub-python"
+    stub.write_text(STUB)
+    stub.chmod(0o755)
+    return project
+
+
+def test_reproduce_trains_every_cell_once_and_each_table_after_its_cells(project, tmp_path):
+    log = tmp_path / "calls.log"
+    proc = _make(project, log, "-j2", "reproduce-tables")
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    calls = _calls(log)
+    folders = _trained_folders(calls)
+    twice = [f for f, n in Counter(folders).items() if n > 1]
+    assert not twice, f"trained more than once: {twice}"
+    pos, t1 = "outputs/position/tiny", "outputs/table1/tiny"
+    expected = ({f"{t1}/{kind}/b{b}" for kind in ("orientnet", "brossard") for b in (1, 2, 3)}
+                | {f"{t1}/orientnet_magnetometer_off/b1", f"{t1}/orientnet_tbptt/b1"}
+                | {f"{pos}/{m}/b{b}" for m in ("idol", "ronin_lstm", "ronin_tcn", "ronin_resnet", "tlio")
+                   for b in (1, 2, 3)}
+                | {f"{pos}/ionet/b1", f"{pos}/idol_fixed_length/b1"})
+    assert set(folders) == expected, (sorted(set(folders) - expected), sorted(expected - set(folders)))
+
+    # Each table command starts after every cell it reads has ended (two jobs ran at once).
+    lines = log.read_text().splitlines()
+    ended = {}
+    starts = {}
+    for n, line in enumerate(lines):
+        pid, what, *rest = line.split(" ", 2)
+        if what == "start":
+            starts[pid] = (n, rest[0])
+        else:
+            ended[starts[pid][1]] = n
+    table2_start = next(n for n, c in starts.values() if "conf/tables/table2.yaml" in c)
+    for model in ("idol", "ionet", "ronin_lstm", "ronin_tcn", "ronin_resnet", "tlio"):
+        cell = next(c for c in ended if c.startswith("train.py") and f"hydra.run.dir={pos}/{model}/b1" in c)
+        assert ended[cell] < table2_start, f"table2 started before {model}/b1 ended"
+    tables = [c for c in calls if not c.startswith("train.py")]
+    assert len(tables) == 8, tables  # Tables 1–4, the three ablations (tbptt: table + diagnostics), once each
+    times = (project / "outputs/report/tiny/wall_times.jsonl").read_text()
+    assert times.count('"seconds"') == 7, times
+
+    log.unlink()
+    again = _make(project, log, "-j2", "reproduce-tables")
+    assert again.returncode == 0 and not log.exists(), (again.stdout[-2000:], log.read_text() if log.exists() else "")
+
+
+def test_force_retrains_each_cell_once_not_once_per_table(project, tmp_path):
+    log = tmp_path / "calls.log"
+    assert _make(project, log, "-j2", "reproduce-tables").returncode == 0
+    first = len(_trained_folders(_calls(log)))
+    log.unlink()
+    proc = _make(project, log, "-j2", "reproduce-tables", "FORCE=1")
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    folders = _trained_folders(_calls(log))
+    assert len(folders) == first == len(set(folders))
+
+
+def test_a_failed_cell_stops_its_tables_but_not_the_others(project, tmp_path):
+    """``make -k``, as make reproduce runs it: a cell that fails leaves the tables that read it unmade and
+    the exit status non-zero, while independent tables are still made."""
+    log = tmp_path / "calls.log"
+    stub = project / "stub-python"
+    stub.write_text(stub.read_text().replace('echo "$$ start $*" >> "$STUB_LOG"',
+                                             'echo "$$ start $*" >> "$STUB_LOG"\n'
+                                             'case "$*" in *ionet/b1*) echo "$$ end" >> "$STUB_LOG"; exit 3 ;; esac'))
+    proc = _make(project, log, "-k", "-j2", "reproduce-tables")
+    assert proc.returncode != 0
+    assert not (project / "outputs/position/tiny/table2/table2.csv").exists()
+    for made in ("outputs/table1/tiny/table1.csv", "outputs/position/tiny/table3/table3.csv",
+                 "outputs/position/tiny/table4/table4.csv"):
+        assert (project / made).exists(), made
