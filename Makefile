@@ -90,11 +90,12 @@ EXPERIMENT_ronin_resnet := ronin_resnet
 EXPERIMENT_tlio := tlio_position
 EXPERIMENT_idol_fixed_length := idol_position_fixed_length
 # The position runs' budget on mini, sized so that make reproduce PRESET=mini fits in 90 min on 2 cores: training
-# windows 2.5x farther apart than the experiments' (which follow the papers: IDOL every 200 samples, the baselines
-# every 10), with the same epochs, curriculum and schedules. Other presets train the experiments as written.
+# windows farther apart than the experiments' (which follow the papers: IDOL every 200 samples, the baselines
+# every 10): IDOL every 500 (2.5x), the baselines every 30 (3x), with the same epochs, curriculum and schedules.
+# Other presets train the experiments as written.
 POS_ARGS_mini_idol := data.stride=500
 POS_ARGS_mini_idol_fixed_length := data.stride=500
-$(foreach m,ionet ronin_lstm ronin_tcn ronin_resnet tlio,$(eval POS_ARGS_mini_$(m) := data.stride=25))
+$(foreach m,ionet ronin_lstm ronin_tcn ronin_resnet tlio,$(eval POS_ARGS_mini_$(m) := data.stride=30))
 $(foreach m,$(POSITION_MODELS) idol_fixed_length,$(foreach b,b1 b2 b3,$(eval $(call cell_rule,$(POS)/$(m)/$(b),+experiment=$(EXPERIMENT_$(m)) building=$(b) subjects=all $(POS_ARGS_$(PRESET)_$(m))))))
 
 T1_CELLS = $(foreach b,$(BUILDINGS),cell/$(T1)/orientnet/$(b) cell/$(T1)/brossard/$(b))
