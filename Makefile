@@ -29,8 +29,10 @@ install: $(VENV)/.installed  ## create .venv and install the project (torch CPU 
 train: install  ## main job: simulate PRESET if absent, train OrientNet, test it, print the numbers
 	OMP_NUM_THREADS=$(THREADS) IDOL_TORCH_THREADS=$(THREADS) WANDB_MODE=offline $(PY) train.py data.simulate.preset=$(PRESET) data.simulate.seed=$(SEED) $(ARGS)
 
-test: install  ## the default test suite (under 10 minutes on 2 cores)
-	WANDB_MODE=disabled $(PY) -m pytest -q --durations=15
+# Test processes (pytest-xdist); each test file runs in one of them, so a module's fixtures are built once.
+TEST_JOBS ?= 2
+test: install  ## the default test suite (under 10 minutes on 2 cores; TEST_JOBS=0 runs it in one process)
+	WANDB_MODE=disabled $(PY) -m pytest -q -n $(TEST_JOBS) --dist loadfile --durations=15
 
 test-all: install  ## every test, the slow ones included
 	WANDB_MODE=disabled $(PY) -m pytest -q -m ""
@@ -183,12 +185,17 @@ CELLS_table4 = $(TABLE4_CELLS)
 CELLS_ablation-curriculum = $(CURRICULUM_CELLS)
 CELLS_ablation-magnetometer = $(MAGNETOMETER_CELLS)
 CELLS_ablation-tbptt = $(TBPTT_CELLS)
-# Every cell of the reproduction, the longest first: make -j starts them in this order and the tables after them,
-# so that the last jobs to finish are short ones.
-REPRODUCE_CELLS := $(foreach b,b1 b2 b3,cell/$(POS)/idol/$(b)) cell/$(T1)/orientnet/b1 cell/$(POS)/idol_fixed_length/b1 \
-	cell/$(T1)/orientnet_magnetometer_off/b1 cell/$(T1)/orientnet_tbptt/b1 \
-	$(foreach m,ronin_tcn ronin_lstm tlio ronin_resnet,$(foreach b,b1 b2 b3,cell/$(POS)/$(m)/$(b))) cell/$(POS)/ionet/b1 \
-	cell/$(T1)/orientnet/b2 cell/$(T1)/orientnet/b3 $(foreach b,b1 b2 b3,cell/$(T1)/brossard/$(b))
+# The order make -j starts the reproduction's jobs in (measured on mini, minutes on one core): Table 1's cells
+# first, so that its evaluation (11 min, the longest) runs beside the position trainings rather than alone at
+# the end (make starts a table when its turn in this list comes and its cells are done, not earlier), then the
+# rest of the cells longest first, then the other tables longest first.
+REPRODUCE_ORDER := cell/$(T1)/orientnet/b1 cell/$(T1)/orientnet_magnetometer_off/b1 \
+	cell/$(T1)/orientnet/b2 cell/$(T1)/orientnet/b3 $(foreach b,b1 b2 b3,cell/$(T1)/brossard/$(b)) \
+	cell/$(POS)/idol_fixed_length/b1 $(foreach b,b1 b2 b3,cell/$(POS)/idol/$(b)) cell/$(POS)/ronin_resnet/b1 \
+	cell/$(POS)/ionet/b1 cell/$(POS)/ronin_tcn/b1 reproduced/table1 \
+	$(foreach m,ronin_resnet ronin_tcn ronin_lstm tlio,$(foreach b,b2 b3,cell/$(POS)/$(m)/$(b))) cell/$(POS)/ronin_lstm/b1 \
+	cell/$(POS)/tlio/b1 cell/$(T1)/orientnet_tbptt/b1 \
+	$(addprefix reproduced/,table3 table4 table2 ablation-tbptt ablation-magnetometer ablation-curriculum)
 # reproduced/NAME: the table NAME made (after its cells) unless its file exists (FORCE=1 remakes it), its wall time
 # appended to wall_times.jsonl. The table's own make runs with FORCE= so that FORCE=1 trains each cell once.
 define reproduced_rule
@@ -199,7 +206,7 @@ reproduced/$(1): $$(CELLS_$(1))
 	echo "{\"target\": \"$(1)\", \"seconds\": $$$$(( $$$$(date +%s) - start ))}" >> $$(REPORT_DIR)/wall_times.jsonl; fi
 endef
 $(foreach t,$(REPRODUCED),$(eval $(call reproduced_rule,$(t))))
-reproduce-tables: $(REPRODUCE_CELLS) $(addprefix reproduced/,$(REPRODUCED))
+reproduce-tables: $(REPRODUCE_ORDER) $(addprefix reproduced/,$(REPRODUCED))
 
 reproduce: install  ## every table of the paper and the ablations on PRESET, JOBS cells at once (cells and tables that exist are kept; FORCE=1 redoes them), then make report
 	@mkdir -p $(REPORT_DIR); start=$$(date +%s); status=0; \
