@@ -7,7 +7,9 @@ import torch
 
 from idol_lightning import geometry as G
 from idol_lightning.calibration.magnetometer import fit_ellipsoid
+from idol_lightning.evaluation import orientation_methods as om
 from idol_lightning.evaluation import orientnet_diagnostics as D
+from idol_lightning.evaluation.scorer import aligned_errors
 from idol_lightning.inference import OrientationPredictor
 from test_orientation_methods import checkpoint, synthetic_trajectory, traj  # noqa: F401 (fixtures)
 
@@ -77,3 +79,103 @@ def test_windowed_run_restarts_the_network_every_half_window(checkpoint):  # noq
     np.testing.assert_allclose(q[-50:], fresh(len(x) - window)[-50:], atol=1e-6)  # the last window ends at N
     with pytest.raises(ValueError, match="window must be >= 2"):
         D.windowed_orientnet(predictor, traj, 1)
+
+
+class _TablePredictor:
+    """A 'network' whose outputs for each trajectory (by name) are given: ``{name: (q, Σ)}``."""
+
+    def __init__(self, outputs):
+        self.outputs = outputs
+
+    def orientnet(self, traj):
+        return self.outputs[traj.meta.name]
+
+
+class _TableEkf(om.OrientNetEkfMethod):
+    """The EKF method on a :class:`_TablePredictor` instead of a checkpoint."""
+
+    def __init__(self, outputs, **kwargs):
+        super().__init__("no checkpoint", **kwargs)
+        self._table = _TablePredictor(outputs)
+
+    @property
+    def predictor(self):
+        return self._table
+
+
+BIAS_STATE = {"bias_walk": 1e-10, "bias_sigma": 0.02, "gate": None}
+
+
+def _with_stretch(traj, start, stop, error, seed):
+    """The truth with 0.02 rad of noise per axis, and a heading error of ``error`` rad on ``[start, stop)``."""
+    rng = np.random.default_rng(seed)
+    q = G.boxplus(traj.q_gt, 0.02 * rng.standard_normal((len(traj), 3)))
+    turn = np.zeros(len(traj))
+    turn[start:stop] = error
+    return G.quat_mul(_about(2, turn), q)
+
+
+def test_oracle_covariance_is_the_squared_true_error_per_axis_above_the_floor(traj):  # noqa: F811
+    n = len(traj)
+    delta = np.zeros((n, 3))
+    delta[:, 0], delta[:, 2] = 0.3, -0.004  # the second below the floor
+    q_net = G.boxplus(traj.q_gt, -delta)  # so that q_gt ⊟ q_net = δ
+    cov_net = np.broadcast_to(7.0 * np.eye(3), (n, 3, 3))
+    q_gt = traj.q_gt.copy()
+    q_gt[:10] = np.nan  # no truth there: the network's Σ stays
+    cov = D.oracle_covariance(q_net, cov_net, q_gt, floor=0.01)
+    np.testing.assert_allclose(cov[10:], np.diag([0.3**2, 0.01**2, 0.01**2])[None].repeat(n - 10, 0), rtol=1e-6)
+    np.testing.assert_array_equal(cov[:10], cov_net[:10])
+    with pytest.raises(ValueError, match="floor must be > 0"):
+        D.oracle_covariance(q_net, cov_net, q_gt, floor=0.0)
+
+
+def test_oracle_sigma_lets_the_ekf_ride_through_a_stretch_the_network_gets_wrong(traj):  # noqa: F811
+    """q̂ is the truth but for a 0.8 rad heading error over 3 s; its Σ is a constant (0.05 rad)²: the
+    EKF with that Σ follows the error, with the true error as Σ it keeps to the gyro there."""
+    n = len(traj)
+    q_net = _with_stretch(traj, 800, 1100, 0.8, seed=1)
+    constant = np.broadcast_to(0.05**2 * np.eye(3), (n, 3, 3))
+    method = _TableEkf({traj.meta.name: (q_net, constant)}, q_scale=1e-6, r_scale=1.0, gyro_bias=BIAS_STATE)
+    r = D.oracle_sigma_ekf(method, [traj])
+    assert r["own_sigma_rmse"] > 0.2  # the stretch comes through: 0.8 rad on 15 % of the steps
+    assert r["oracle_rmse"] < 0.2 * r["own_sigma_rmse"]
+    assert r["oracle_retuned"] is None  # no validation trajectories, no grid
+    assert (r["q_scale"], r["r_scale"], r["floor"]) == (1e-6, 1.0, D.ORACLE_FLOOR)
+    assert r["filter"] == om.describe_filter(BIAS_STATE) and "variant" not in r
+
+
+def test_oracle_sigma_ekf_own_sigma_is_the_chosen_row_and_retunes_on_validation(traj, checkpoint):  # noqa: F811
+    """With a real (tiny) OrientNet: the own-Σ figure is the RMSE of the chosen EKF row on the same
+    steps, the oracle figures are finite, and the re-tuned cell is the grid's best on validation."""
+    validation = synthetic_trajectory(name="building1/known/1", seconds=10.0, seed=1)
+    method = om.OrientNetEkfChoiceMethod(checkpoint, variants={"paper": None, "bias": BIAS_STATE},
+                                         tune={"q_scale": [1e-3, 1e-6], "r_scale": [1.0, 10.0]})
+    method.tune_on([validation])
+    r = D.oracle_sigma_ekf(method, [traj], [validation])
+    errors = aligned_errors(traj, method(traj).q)
+    assert r["own_sigma_rmse"] == pytest.approx(np.sqrt(np.nanmean(errors**2)), rel=1e-9)
+    assert r["variant"] == method.tuning["variant"] and (r["q_scale"], r["r_scale"]) == (method.q_scale,
+                                                                                         method.r_scale)
+    retuned = r["oracle_retuned"]
+    assert (retuned["q_scale"], retuned["r_scale"]) in method.tuning_cells()
+    assert all(np.isfinite(v) and v >= 0 for v in (r["oracle_rmse"], retuned["rmse"], retuned["validation_rmse"]))
+    q_val, cov_val = method.predictor.orientnet(validation)
+    oracle_val = [(q_val, D.oracle_covariance(q_val, cov_val, validation.q_gt))]
+    assert retuned["validation_rmse"] == pytest.approx(min(method.rmse_with([validation], oracle_val,
+                                                                            method.tuning_cells()).values()))
+
+
+def test_write_diagnostics_adds_the_oracle_rows_where_a_building_has_them(tmp_path):
+    base = {"rmse": 0.3, "rmse_reset": 0.31, "reset_window": 400, "median": 0.1, "large_share": 0.04,
+            "heading_rmse": 0.28, "tilt_rmse": 0.1, "compass_heading_rmse": 0.4, "heading_compass_corr": 0.3,
+            "sigma_error_spearman": 0.4, "rmse_by_sigma_quantile": [0.1, 0.2, 0.3, 0.4, 0.5]}
+    oracle = {"method": "orientnet_ekf_chosen", "filter": "bias state, no gate", "variant": "bias", "q_scale": 1e-7,
+              "r_scale": 1.0, "floor": 0.01, "own_sigma_rmse": 0.125, "oracle_rmse": 0.05,
+              "oracle_retuned": {"q_scale": 1e-6, "r_scale": 10.0, "validation_rmse": 0.04, "rmse": 0.045}}
+    md = D.write_diagnostics({"building1": {**base, D.ORACLE: oracle}, "building2": base}, tmp_path)["md"].read_text()
+    assert "| OrientNet + EKF (chosen), its own Σ: RMSE (rad) | 0.125 (bias, q 1e-07, r 1) | – |" in md
+    assert "| OrientNet + EKF (chosen), Σ replaced by the true error (oracle): RMSE (rad) | 0.050 | – |" in md
+    assert "re-tuned for it on validation: RMSE (rad) | 0.045 (q 1e-06, r 10) | – |" in md
+    assert "floor 0.01 rad" in md and "orientnet_ekf_chosen's as tuned" in md
+    assert "oracle" not in D.write_diagnostics({"building2": base}, tmp_path / "none")["md"].read_text()

@@ -130,7 +130,13 @@ def test_table1_has_a_row_per_method_and_a_finite_column_per_building(table):
     for building, d in diagnostics.items():  # the same test steps as Table 1's OrientNet row
         assert d["rmse"] == pytest.approx(float(rows["orientnet"][building]), rel=1e-6)
         assert all(math.isfinite(d[k]) and d[k] >= 0 for k in ("heading_rmse", "tilt_rmse", "rmse_reset"))
-    assert "| Spearman(σ, error) |" in (table / "orientnet_diagnostics.md").read_text()
+        oracle = d["oracle_sigma_ekf"]  # the chosen EKF with its own Σ is Table 1's row; then with the oracle Σ
+        assert oracle["own_sigma_rmse"] == pytest.approx(float(rows["orientnet_ekf_chosen"][building]), rel=1e-6)
+        assert oracle["variant"] == json.loads((table / building / "tuning.json").read_text())[
+            "orientnet_ekf_chosen"]["variant"]
+        assert math.isfinite(oracle["oracle_rmse"]) and math.isfinite(oracle["oracle_retuned"]["rmse"])
+    md = (table / "orientnet_diagnostics.md").read_text()
+    assert "| Spearman(σ, error) |" in md and "Σ replaced by the true error (oracle): RMSE (rad) |" in md
 
 
 def test_cross_building_table(table):

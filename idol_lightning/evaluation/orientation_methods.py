@@ -342,11 +342,27 @@ class OrientNetEkfMethod(OrientNetMethod):
             raise ValueError(f"method '{self.name}': no trajectory with ground truth to tune the EKF on")
         return usable, [self.predictor.orientnet(t) for t in usable]
 
-    def _grid_rmse(self, usable: Sequence[Trajectory], nets: Sequence[tuple],
-                   gyro_bias: Optional[Mapping[str, Any]]) -> dict[tuple[float, float], float]:
+    def rmse_with(self, trajectories: Sequence[Trajectory], measurements: Sequence[tuple],
+                  cells: Optional[Sequence[tuple[float, float]]] = None) -> dict[tuple[float, float], float]:
+        """``{(q_scale, r_scale): RMSE}`` (rad, over every scored step of ``trajectories``) of this
+        method's filter (its ``gyro_bias`` variant and ``init_sigma``) fed ``measurements`` in place of
+        OrientNet's outputs: one ``(q (N, 4) device → world, Σ (N, 3, 3) rad² in q's tangent space)``
+        per trajectory. ``cells``: the settings to run (default: the method's own ``(q_scale, r_scale)``;
+        :meth:`tuning_cells` for its grid)."""
+        cells = [(self.q_scale, self.r_scale)] if cells is None else cells
+        return self._grid_rmse(trajectories, measurements, self.gyro_bias, cells)
+
+    def tuning_cells(self) -> list[tuple[float, float]]:
+        """Every ``(q_scale, r_scale)`` of the tuning grid, in its order (empty without one)."""
+        if self.grid is None:
+            return []
+        return [(q, r) for q in self.grid["q_scale"] for r in self.grid["r_scale"]]
+
+    def _grid_rmse(self, usable: Sequence[Trajectory], nets: Sequence[tuple], gyro_bias: Optional[Mapping[str, Any]],
+                   cells: Optional[Sequence[tuple[float, float]]] = None) -> dict[tuple[float, float], float]:
         """``{(q_scale, r_scale): RMSE}`` (rad, over every scored step of ``usable``) of the filter
-        ``gyro_bias`` (None: the paper's) at every cell of the grid, in the grid's order."""
-        cells = [(q, r) for q in self.grid["q_scale"] for r in self.grid["r_scale"]]
+        ``gyro_bias`` (None: the paper's) on ``nets`` at every cell of ``cells`` (default: the grid), in order."""
+        cells = self.tuning_cells() if cells is None else list(cells)
         sum_sq, count = np.zeros(len(cells)), np.zeros(len(cells))
         for traj, (q_net, cov_net) in zip(usable, nets):
             for i, (q, _) in enumerate(self._fuse(traj, q_net, cov_net, gyro_bias, cells)):

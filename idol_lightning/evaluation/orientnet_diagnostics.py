@@ -17,6 +17,14 @@ Table 1 says how large the error is; these numbers say what it is made of, per b
 - **σ**: Spearman rank correlation of the predicted ``σ = √tr Σ`` with the error, and the RMSE within
   each σ quintile: whether the covariance flags the large errors, which is what lets the EKF
   trust the gyro there.
+- **oracle σ** (:func:`oracle_sigma_ekf`): the EKF of Table 1's chosen row (its variant and
+  ``q_scale``, ``r_scale`` as tuned on validation data) on the same OrientNet outputs ``q̂``, once
+  with the network's own Σ (Table 1's row, on the same steps) and once with Σ replaced by an oracle
+  built from the true error, ``Σ = diag(max(δᵢ², floor²))``, ``δ = q ⊟ q̂`` (:func:`oracle_covariance`):
+  every bad stretch flagged exactly by its size. Then also with ``q_scale``, ``r_scale`` re-chosen for
+  the oracle on the same validation trajectories. An oracle far below the phone API's RMSE says the
+  network's Σ fails to flag its bad stretches (the EKF trusts it when it is wrong); one that stays
+  near the API's says ``q̂`` itself is too wrong for too long for any weighting to fix.
 
 :func:`diagnose` returns the numbers; :func:`write_diagnostics` writes them as markdown and JSON.
 """
@@ -25,17 +33,22 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 from scipy.stats import spearmanr
 
 from idol_lightning.data.trajectory import Trajectory
+from idol_lightning.evaluation.orientation_methods import OrientNetEkfMethod, describe_filter
 from idol_lightning.evaluation.scorer import aligned_errors
-from idol_lightning.geometry import quat_conj, quat_mul, quat_rotate, yaw_of
+from idol_lightning.geometry import boxminus, quat_conj, quat_mul, quat_rotate, yaw_of
 from idol_lightning.inference import OrientationPredictor
 
 LARGE_ERROR = 0.5  # rad: the share of steps beyond it is reported
+# rad: the oracle's σ per axis is never below it. A zero σ where q̂ happens to be right would make
+# the filter take q̂ exactly there; 0.01 rad is well below the errors at stake (Table 1: >= 0.1 rad).
+ORACLE_FLOOR = 0.01
+ORACLE = "oracle_sigma_ekf"  # the key of :func:`oracle_sigma_ekf`'s result in a building's diagnostics
 _UP = np.array([0.0, 0.0, 1.0])
 
 
@@ -126,6 +139,66 @@ def diagnose(predictor: OrientationPredictor, trajectories: Sequence[Trajectory]
     }
 
 
+def oracle_covariance(q_net: np.ndarray, cov_net: np.ndarray, q_gt: np.ndarray,
+                      floor: float = ORACLE_FLOOR) -> np.ndarray:
+    """The oracle covariance ``(N, 3, 3)`` rad² of OrientNet's orientations ``q_net (N, 4)``:
+    ``diag(max(δᵢ², floor²))`` with ``δ = q_gt ⊟ q_net = 2·log(q_net⁻¹ ⊗ q_gt)`` the true error (rad,
+    in ``q_net``'s tangent space, the device frame: the ``δ`` of ``manifold_nll`` and the space of the
+    EKF's measurement covariance). ``floor`` (rad, > 0) bounds each σ from below. Where ``q_gt (N, 4)``
+    is not finite the network's own ``cov_net (N, 3, 3)`` is kept."""
+    if not floor > 0:
+        raise ValueError(f"oracle_covariance: floor must be > 0 rad, got {floor}")
+    known = np.isfinite(q_gt).all(axis=1)
+    delta = boxminus(np.where(known[:, None], q_gt, q_net), q_net)
+    oracle = np.maximum(delta**2, floor**2)[:, :, None] * np.eye(3)
+    return np.where(known[:, None, None], oracle, cov_net)
+
+
+def oracle_sigma_ekf(method: OrientNetEkfMethod, trajectories: Sequence[Trajectory],
+                     validation: Sequence[Trajectory] = (), floor: float = ORACLE_FLOOR) -> dict[str, Any]:
+    """The EKF of ``method`` (a tuned :class:`OrientNetEkfMethod`: its variant ``gyro_bias``,
+    ``q_scale`` rad² per step, ``r_scale``, ``init_sigma``) on OrientNet's orientations ``q̂`` for the
+    ``trajectories`` with ground truth, fed once the network's own Σ and once :func:`oracle_covariance`
+    (``floor`` rad) in its place. With ``validation`` (the trajectories ``method`` was tuned on) and a
+    tuning grid, ``(q_scale, r_scale)`` is also re-chosen for the oracle: the grid's cell of lowest
+    validation RMSE with the oracle Σ (same variant), then run on ``trajectories``.
+
+    RMSE: rad, the angle between the filtered and the true orientation (device → world, no alignment,
+    as Table 1 scores OrientNet + EKF) over every scored step of ``trajectories``; ``own_sigma_rmse``
+    is Table 1's row. Returns ``{"method": its name, "filter": words, "variant" (where the method chose one), "q_scale",
+    "r_scale", "floor", "own_sigma_rmse", "oracle_rmse", "oracle_retuned": None | {"q_scale",
+    "r_scale", "validation_rmse", "rmse"}}``.
+    """
+    if method.needs_tuning:
+        raise ValueError(f"oracle_sigma_ekf: method '{method.name}' is not tuned yet (tune_on first)")
+    test = _with_truth(trajectories)
+    if not test:
+        raise ValueError("oracle_sigma_ekf: no trajectory with ground-truth orientation")
+
+    def measurements(trajs: Sequence[Trajectory]) -> tuple[list, list]:
+        """OrientNet's ``(q̂, Σ)`` on each of ``trajs``, and the same ``q̂`` with the oracle Σ."""
+        own = [method.predictor.orientnet(t) for t in trajs]
+        return own, [(q, oracle_covariance(q, cov, t.q_gt, floor)) for t, (q, cov) in zip(trajs, own)]
+
+    cell = (method.q_scale, method.r_scale)
+    own, with_oracle = measurements(test)
+    chosen = {"variant": method.tuning["variant"]} if "variant" in (method.tuning or {}) else {}
+    result = {"method": method.name, "filter": describe_filter(method.gyro_bias), **chosen, "q_scale": method.q_scale,
+              "r_scale": method.r_scale, "floor": float(floor), "own_sigma_rmse": method.rmse_with(test, own)[cell],
+              "oracle_rmse": method.rmse_with(test, with_oracle)[cell], "oracle_retuned": None}
+    tuned_on = _with_truth(validation)
+    if tuned_on and method.tuning_cells():
+        grid = method.rmse_with(tuned_on, measurements(tuned_on)[1], method.tuning_cells())
+        best = min(grid, key=grid.get)
+        result["oracle_retuned"] = {"q_scale": best[0], "r_scale": best[1], "validation_rmse": grid[best],
+                                    "rmse": method.rmse_with(test, with_oracle, [best])[best]}
+    return result
+
+
+def _with_truth(trajectories: Sequence[Trajectory]) -> list[Trajectory]:
+    return [t for t in trajectories if t.q_gt is not None and np.isfinite(t.q_gt).all(axis=1).any()]
+
+
 def write_diagnostics(results: Mapping[str, Mapping[str, Any]], out_dir: Path) -> dict[str, Path]:
     """``orientnet_diagnostics.md`` (a column per building) and ``.json`` in ``out_dir``."""
     out_dir = Path(out_dir)
@@ -144,10 +217,34 @@ def write_diagnostics(results: Mapping[str, Mapping[str, Any]], out_dir: Path) -
         ("RMSE per σ quintile (low → high σ)",
          lambda r: " / ".join(f"{x:.2f}" for x in r["rmse_by_sigma_quantile"])),
     ]
+    oracles = [r[ORACLE] for r in results.values() if r.get(ORACLE)]
+    if oracles:
+        def oracle(text: Callable[[Mapping[str, Any]], str]) -> Callable[[Mapping[str, Any]], str]:
+            return lambda r: text(r[ORACLE]) if r.get(ORACLE) else "–"
+
+        def retuned(o: Mapping[str, Any]) -> str:
+            t = o["oracle_retuned"]
+            return "–" if t is None else f"{t['rmse']:.3f} (q {t['q_scale']:g}, r {t['r_scale']:g})"
+
+        rows += [
+            ("OrientNet + EKF (chosen), its own Σ: RMSE (rad)",
+             oracle(lambda o: f"{o['own_sigma_rmse']:.3f} ({o.get('variant', o['filter'])}, q {o['q_scale']:g}, "
+                              f"r {o['r_scale']:g})")),
+            ("OrientNet + EKF (chosen), Σ replaced by the true error (oracle): RMSE (rad)",
+             oracle(lambda o: f"{o['oracle_rmse']:.3f}")),
+            ("… oracle Σ, q_scale and r_scale re-tuned for it on validation: RMSE (rad)", oracle(retuned)),
+        ]
     lines = ["# OrientNet error diagnostics", "",
              "What the error is made of (`idol_lightning/evaluation/orientnet_diagnostics.py` explains each row).", "",
              "| | " + " | ".join(labels) + " |", "|---|" + "---:|" * len(labels)]
     lines += [f"| {name} | " + " | ".join(cell(results[k]) for k in labels) + " |" for name, cell in rows]
+    if oracles:
+        lines += ["", f"Oracle Σ = diag(max(δᵢ², floor²)), δ = q ⊟ q̂ the true error of OrientNet's q̂ (rad, "
+                      f"device frame), floor {oracles[0]['floor']:g} rad; the filter (variant, q_scale, r_scale) "
+                      f"is {oracles[0]['method']}'s as tuned on validation data, its own-Σ row Table 1's number. "
+                      f"An oracle far below the phone API's RMSE (table1.md) says Σ fails to flag OrientNet's bad "
+                      f"stretches; one near the API's or above says q̂ is too wrong for too long for any weighting "
+                      f"to fix."]
     md, js = out_dir / "orientnet_diagnostics.md", out_dir / "orientnet_diagnostics.json"
     md.write_text("\n".join(lines) + "\n")
     js.write_text(json.dumps(results, indent=2) + "\n")

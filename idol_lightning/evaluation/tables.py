@@ -756,13 +756,16 @@ def benchmark_columns(experiments: Sequence[tuple[str, Any, Sequence[Trajectory]
     over all of them) and the pooled error CDF to ``out_dir``. ``validation`` (label → held-out
     training trajectories) tunes the methods that need it (:func:`tune_methods`). Where a column's
     OrientNet methods run, what the network's error is made of goes to
-    ``out_dir/orientnet_diagnostics.{md,json}`` (:mod:`~idol_lightning.evaluation.orientnet_diagnostics`).
+    ``out_dir/orientnet_diagnostics.{md,json}`` (:mod:`~idol_lightning.evaluation.orientnet_diagnostics`),
+    with the oracle-σ EKF where a tuned OrientNet + EKF choice (``OrientNetEkfChoiceMethod``) runs on
+    the column's OrientNet checkpoint (the first such row; the oracle re-tuned on ``validation``).
     ``failed``: failures found before (:func:`left_out_cells`), shown in their cells (a failed
     column is shown after the measured ones' order). Returns ``{"rows", "buildings": {label:
     run_orientation_benchmark result}, "tables", "figures", "tuning_notes", "diagnostics"}``.
     """
-    from idol_lightning.evaluation.orientation_methods import checkpoint_map, instantiate_methods, orientnet_predictor
-    from idol_lightning.evaluation.orientnet_diagnostics import diagnose, write_diagnostics
+    from idol_lightning.evaluation.orientation_methods import (OrientNetEkfChoiceMethod, checkpoint_map,
+                                                               instantiate_methods, orientnet_predictor)
+    from idol_lightning.evaluation.orientnet_diagnostics import ORACLE, diagnose, oracle_sigma_ekf, write_diagnostics
 
     spec = load_spec(TABLE1_SPEC) if spec is None else spec
     name, title = spec["name"], spec["title"]
@@ -781,6 +784,10 @@ def benchmark_columns(experiments: Sequence[tuple[str, Any, Sequence[Trajectory]
         if spec.get("diagnostics", True) and orientnet and runs_orientnet and any(t.q_gt is not None
                                                                                   for t in trajectories):
             diagnostics[label] = diagnose(orientnet_predictor(orientnet), trajectories)
+            chosen = next((m for m in methods if isinstance(m, OrientNetEkfChoiceMethod) and m.tuning is not None
+                           and m.checkpoint == orientnet), None)
+            if chosen is not None:
+                diagnostics[label][ORACLE] = oracle_sigma_ekf(chosen, trajectories, (validation or {}).get(label, ()))
         tuning_notes += tuned
         runs[label] = run_orientation_benchmark(trajectories, methods, out_dir / label,
                                                 group_by=lambda meta, label=label: label, notes=[*tuned, *notes],
