@@ -271,3 +271,27 @@ def test_stencil_phone_rotation_matches_published_matrix():
     q = stencil_phone_quaternion()
     basis = np.eye(3)
     np.testing.assert_allclose(quat_rotate(np.tile(q, (3, 1)), basis).T, R_STENCIL_PHONE, atol=1e-3)
+
+
+def test_trainings_that_start_together_simulate_the_root_once_and_never_read_it_half_written(tiny, tmp_path):
+    """Two processes (two `make -j2` cells on a fresh checkout) call ``simulate_if_absent`` on one root at
+    once: the root appears only complete, equal to a simulation made alone, with no private copy left;
+    a later call finds it and simulates nothing."""
+    import subprocess
+    import sys
+
+    from idol_lightning.data.simulator import simulate_if_absent
+
+    root = tmp_path / "data" / "sim-tiny-seed0"
+    script = ("import sys; from pathlib import Path; from idol_lightning.data.simulator import simulate_if_absent; "
+              "simulate_if_absent(Path(sys.argv[1]), preset='tiny', seed=0); "
+              f"assert (Path(sys.argv[1]) / '{SIMULATION_FILE}').is_file(), 'a half-written root was taken as done'")
+    procs = [subprocess.Popen([sys.executable, "-c", script, str(root)], stderr=subprocess.PIPE, text=True)
+             for _ in range(2)]
+    for proc in procs:
+        _, err = proc.communicate(timeout=300)
+        assert proc.returncode == 0, err[-3000:]
+    assert (root / SIMULATION_FILE).read_text() == (tiny / SIMULATION_FILE).read_text()
+    assert [p.relative_to(root) for p in _files(root)] == [p.relative_to(tiny) for p in _files(tiny)]
+    assert sorted(p.name for p in root.parent.iterdir()) == ["sim-tiny-seed0"]
+    assert simulate_if_absent(root, preset="tiny", seed=0) is None

@@ -176,15 +176,17 @@ class OrientationDataModule(L.LightningDataModule):
 
     # ----------------------------------------------------------------------------- loading
     def prepare_data(self) -> None:
-        """Simulate the dataset when ``simulate`` is configured and the root does not exist yet."""
+        """Simulate the dataset when ``simulate`` is configured and the root does not exist yet (once, also
+        when several trainings start together on a fresh root: :func:`simulate_if_absent`)."""
         sim = self.hparams.simulate
         if sim and not (self.root.exists() and any(self.root.iterdir())):
-            from idol_lightning.data.simulator import simulate_dataset
+            from idol_lightning.data.simulator import simulate_if_absent
 
             phones, field = sim.get("phones", "single"), sim.get("field", "dipoles")
             log.info("simulating preset %s (seed %s, phones %s, field %s) into %s", sim["preset"], sim.get("seed", 0),
                      phones, field, self.root)
-            simulate_dataset(self.root, preset=sim["preset"], seed=int(sim.get("seed", 0)), phones=phones, field=field)
+            simulate_if_absent(self.root, preset=sim["preset"], seed=int(sim.get("seed", 0)), phones=phones,
+                               field=field)
 
     def _read(self, splits: Sequence[str], trials: Optional[Sequence[str]]) -> list[Trajectory]:
         if self.hparams.dataset == "broad":

@@ -14,9 +14,11 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import shutil
 import time
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 import torch
@@ -140,6 +142,34 @@ def simulate_dataset(out_dir: Path, preset: str = "mini", seed: int = 0, phones:
         return _simulate_dataset(Path(out_dir), preset, seed, phones, field)
     finally:
         torch.set_num_threads(threads)
+
+
+def simulate_if_absent(out_dir: Path, preset: str = "mini", seed: int = 0, phones: str = "single",
+                       field: str = "dipoles") -> Optional[dict]:
+    """:func:`simulate_dataset` into ``out_dir`` unless it already holds files; returns the summary, or
+    None when nothing was simulated.
+
+    Safe when several processes start at once on the same ``out_dir`` (``make -j`` trainings on a fresh
+    checkout): each simulates into a private sibling folder and renames it into place, so ``out_dir``
+    only ever appears complete; a process that finds it already renamed by another discards its own
+    copy (the simulation is deterministic in ``preset``, ``seed``, ``phones``, ``field``: the copies
+    are the same data)."""
+    out_dir = Path(out_dir)
+    if out_dir.exists() and any(out_dir.iterdir()):
+        return None
+    partial = out_dir.with_name(f".{out_dir.name}.partial-{os.getpid()}")
+    shutil.rmtree(partial, ignore_errors=True)
+    try:
+        summary = simulate_dataset(partial, preset=preset, seed=seed, phones=phones, field=field)
+        try:
+            os.rename(partial, out_dir)  # atomic; replaces an empty out_dir, fails on a complete one
+        except OSError:
+            if not (out_dir.exists() and any(out_dir.iterdir())):
+                raise
+            return None
+    finally:
+        shutil.rmtree(partial, ignore_errors=True)
+    return {**summary, "out_dir": str(out_dir)}
 
 
 def _simulate_dataset(out_dir: Path, preset: str, seed: int, phones: str, field: str) -> dict:
