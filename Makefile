@@ -7,9 +7,10 @@ SEED ?= 0
 DATA ?= data/sim-$(PRESET)-seed$(SEED)
 ARGS ?=
 # The command-line tools of this checkout's package (python -m from here, not whatever the venv's scripts point at).
-EVAL := $(PY) -m idol_lightning.cli.evaluate
+EVAL = OMP_NUM_THREADS=$(THREADS) IDOL_TORCH_THREADS=$(THREADS) $(PY) -m idol_lightning.cli.evaluate
+TABLES_CLI = OMP_NUM_THREADS=$(THREADS) IDOL_TORCH_THREADS=$(THREADS) $(PY) -m idol_lightning.cli.tables
 DATA_CLI := $(PY) -m idol_lightning.cli.data
-# Torch threads for training: one is fastest for these small LSTMs on a shared 2-core machine.
+# Torch threads for training and evaluation: one is fastest for these small LSTMs on a shared 2-core machine.
 THREADS ?= 1
 
 .PHONY: install train test test-all data validate realism sweep bench table1-runs table1 table1-cross-device ablation-magnetometer ablation-tbptt broad broad-finetune broad-augmented position position-inputs table2 table3 table4 ablation-curriculum reproduce reproduce-tables report clean help
@@ -91,12 +92,13 @@ EXPERIMENT_ronin_tcn := ronin_tcn
 EXPERIMENT_ronin_resnet := ronin_resnet
 EXPERIMENT_tlio := tlio_position
 EXPERIMENT_idol_fixed_length := idol_position_fixed_length
-# The position runs' budget on mini, sized so that make reproduce PRESET=mini fits in 90 min on 2 cores: training
-# windows farther apart than the experiments' (which follow the papers: IDOL every 200 samples, the baselines
-# every 10): IDOL every 500 (2.5x), the baselines every 30 (3x), with the same epochs, curriculum and schedules.
-# Other presets train the experiments as written.
-POS_ARGS_mini_idol := data.stride=500
-POS_ARGS_mini_idol_fixed_length := data.stride=500
+# The position runs' budget on mini, sized so that make reproduce PRESET=mini fits in 90 min on 2 cores (other presets
+# train the experiments as written). IDOL keeps the experiment's windows (every 200 samples) and runs its curriculum
+# 100 -> 2000 over 6 epochs, then 2 at 2000 (the experiment: over 15, then 5); the fixed-length ablation gets the same
+# sample budget, 5 epochs of 2000-sample windows (the experiment: 13). The baselines keep their epochs and schedules
+# with windows every 30 samples instead of 10 (3x fewer).
+POS_ARGS_mini_idol := trainer.max_epochs=8 callbacks.curriculum.duration=6
+POS_ARGS_mini_idol_fixed_length := trainer.max_epochs=5
 $(foreach m,ionet ronin_lstm ronin_tcn ronin_resnet tlio,$(eval POS_ARGS_mini_$(m) := data.stride=30))
 $(foreach m,$(POSITION_MODELS) idol_fixed_length,$(foreach b,b1 b2 b3,$(eval $(call cell_rule,$(POS)/$(m)/$(b),+experiment=$(EXPERIMENT_$(m)) building=$(b) subjects=all $(POS_ARGS_$(PRESET)_$(m))))))
 
@@ -121,10 +123,10 @@ table1-cross-device: cell/$(CROSS)/orientnet/b1  ## Table 1's cross-device colum
 	$(EVAL) table1 --orientnet-runs $(CROSS)/orientnet --out $(CROSS)
 
 ablation-magnetometer: $(MAGNETOMETER_CELLS)  ## OrientNet with and without the magnetometer input in building 1 (Table 1's run and +experiment=ablation_magnetometer_off), alone and with the EKF
-	$(PY) -m idol_lightning.cli.tables --spec conf/tables/ablation_magnetometer.yaml --orientnet-runs $(T1)/orientnet --out $(T1)/ablation_magnetometer
+	$(TABLES_CLI) --spec conf/tables/ablation_magnetometer.yaml --orientnet-runs $(T1)/orientnet --out $(T1)/ablation_magnetometer
 
 ablation-tbptt: $(TBPTT_CELLS)  ## OrientNet trained with its LSTM state carried across windows (truncated BPTT) against Table 1's independent windows, building 1; then each run's memory diagnostic
-	$(PY) -m idol_lightning.cli.tables --spec conf/tables/ablation_tbptt.yaml --orientnet-runs $(T1)/orientnet --out $(T1)/ablation_tbptt
+	$(TABLES_CLI) --spec conf/tables/ablation_tbptt.yaml --orientnet-runs $(T1)/orientnet --out $(T1)/ablation_tbptt
 	$(EVAL) table1 --orientnet-runs $(T1)/orientnet_tbptt --methods orientnet --out $(T1)/ablation_tbptt/diagnostics_tbptt --no-wandb
 
 broad: install  ## the Table-1 comparison on real BROAD recordings (outputs/broad; trials in $$BROAD_ROOT or data/broad, docs/data.md)
@@ -137,12 +139,12 @@ broad-finetune: install  ## BROAD: OrientNet from scratch (make broad's run) aga
 	@test -n "$(PRETRAINED)" || { echo "make broad-finetune: no pretrained OrientNet; run make table1-runs PRESET=paper BUILDINGS=b1 or pass PRETRAINED=<checkpoint>" >&2; exit 2; }
 	@$(call train_cell_at,outputs/broad/orientnet,+experiment=orientnet_broad)
 	@$(call train_cell_at,outputs/broad/orientnet_finetune,+experiment=orientnet_broad_finetune task.init_from=$(PRETRAINED))
-	$(PY) -m idol_lightning.cli.tables --spec conf/tables/broad_finetune.yaml --orientnet-runs outputs/broad/orientnet --out outputs/broad/finetune
+	$(TABLES_CLI) --spec conf/tables/broad_finetune.yaml --orientnet-runs outputs/broad/orientnet --out outputs/broad/finetune
 
 broad-augmented: install  ## BROAD: OrientNet from scratch (make broad's run) against the same trained with yaw + time-warp augmentation of its training windows (+experiment=orientnet_broad_augmented), alone and with the EKF
 	@$(call train_cell_at,outputs/broad/orientnet,+experiment=orientnet_broad)
 	@$(call train_cell_at,outputs/broad/orientnet_augmented,+experiment=orientnet_broad_augmented)
-	$(PY) -m idol_lightning.cli.tables --spec conf/tables/broad_augmented.yaml --orientnet-runs outputs/broad/orientnet --out outputs/broad/augmented
+	$(TABLES_CLI) --spec conf/tables/broad_augmented.yaml --orientnet-runs outputs/broad/orientnet --out outputs/broad/augmented
 
 ifneq ($(filter position,$(MAKECMDGOALS)),)
 ifeq ($(EXPERIMENT_$(MODEL)),)
@@ -153,7 +155,7 @@ position: $(foreach b,$(BUILDINGS),cell/$(POS)/$(MODEL)/$(b))  ## a position mod
 
 position-inputs: $(sort $(TABLE2_CELLS) $(TABLE3_CELLS) $(TABLE4_CELLS))  # the runs Tables 2–4 read: Table 1's OrientNet runs (the learned orientation) and the position models, each trained where absent
 
-TABLE = $(PY) -m idol_lightning.cli.tables --position-runs $(POS) --orientation-runs $(T1)/orientnet
+TABLE = $(TABLES_CLI) --position-runs $(POS) --orientation-runs $(T1)/orientnet
 table2: $(TABLE2_CELLS)  ## Table 2: position error in building 1, known vs unknown subjects (trains the OrientNet and position runs if absent)
 	$(TABLE) --spec conf/tables/table2.yaml --out $(POS)/table2
 

@@ -56,6 +56,25 @@ def test_a_column_without_its_run_is_a_failed_cell_and_a_nonzero_exit(position_r
     assert "failed" in table
 
 
+def test_a_position_table_evaluates_on_the_commands_torch_threads(tmp_path, monkeypatch):
+    """Position specs name no torch_threads: the table takes IDOL_TORCH_THREADS (default 1) like
+    every command, so under make -j it does not fight the trainings beside it for the cores."""
+    import torch
+
+    from idol_lightning.evaluation.tables import load_spec, run_table
+
+    before = torch.get_num_threads()
+    monkeypatch.delenv("IDOL_TORCH_THREADS", raising=False)
+    try:
+        torch.set_num_threads(2)
+        result = run_table(load_spec(REPO / "conf/tables/table2.yaml"), tmp_path / "out",
+                           position_runs=tmp_path / "no_runs", wandb=False)
+        assert torch.get_num_threads() == 1
+        assert result["failed"]  # no runs: every column failed, the threads set before
+    finally:
+        torch.set_num_threads(before)
+
+
 def test_a_missing_spec_is_one_line_and_exit_2(tmp_path):
     proc = _table(["--spec", str(tmp_path / "nope.yaml"), "--position-runs", str(tmp_path), "--out", str(tmp_path)],
                   tmp_path)

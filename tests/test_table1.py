@@ -67,25 +67,30 @@ def sweeps(tiny_root, tmp_path_factory):
 def table(sweeps):
     out = sweeps / "table"
     assert table1_main(["--orientnet-runs", str(sweeps / "orientnet"), "--brossard-runs", str(sweeps / "brossard"),
-                        "--out", str(out), "--cross-building"]) == 0
+                        "--out", str(out), "--cross-building", "--oracle-sigma"]) == 0
     return out
 
 
 def test_table1_spec_through_idol_eval_table_gives_the_same_markdown(sweeps, table, tmp_path):
     """``idol-eval table --spec conf/tables/table1.yaml`` as typed (from the repository) on the tiny
     runs writes the same tables as ``idol-eval table1`` (the ``table`` fixture) and prints them;
-    without --cross-building the spec's ``cross_building: false`` holds."""
+    without --cross-building / --oracle-sigma the spec's ``cross_building: false`` and
+    ``oracle_sigma: false`` hold (the diagnostics the same but for the oracle rows)."""
     out = tmp_path / "spec"
     env = {**os.environ, "WANDB_MODE": "disabled", "OMP_NUM_THREADS": "1"}
     proc = subprocess.run([str(Path(sys.executable).parent / "idol-eval"), "table", "--spec", "conf/tables/table1.yaml",
                            "--orientnet-runs", str(sweeps / "orientnet"), "--brossard-runs", str(sweeps / "brossard"),
                            "--out", str(out)], cwd=REPO, env=env, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
-    for name in ("table1.md", "table1.csv", "table1_heading_aligned.md", "orientnet_diagnostics.md",
-                 "building1/table1.md", "building3/tuning.json"):
+    for name in ("table1.md", "table1.csv", "table1_heading_aligned.md", "building1/table1.md",
+                 "building3/tuning.json"):
         assert (out / name).read_text() == (table / name).read_text(), name
     assert (table / "table1.md").read_text() in proc.stdout
     assert not (out / "cross_building.md").exists()
+    diagnostics = json.loads((out / "orientnet_diagnostics.json").read_text())
+    with_oracle = json.loads((table / "orientnet_diagnostics.json").read_text())
+    assert diagnostics == {b: {k: v for k, v in d.items() if k != "oracle_sigma_ekf"} for b, d in with_oracle.items()}
+    assert "oracle" not in (out / "orientnet_diagnostics.md").read_text()
 
 
 def test_multiruns_write_one_run_folder_per_building(sweeps):
@@ -152,6 +157,23 @@ def test_cross_building_table(table):
         ref = rows[f"{method} (untrained, reference)"]
         assert [float(ref[b]) for b in BUILDINGS] == pytest.approx([float(table1_rows[method][b]) for b in BUILDINGS])
     assert list(rows)[:len(LEARNED) * len(BUILDINGS)] == [f"{m}, trained in {b}" for m in LEARNED for b in BUILDINGS]
+
+
+def test_cross_building_reuses_each_columns_tuned_methods(sweeps, tmp_path, monkeypatch):
+    """The cross-building table runs each column's methods as Table 1 tuned them: tuning happens once
+    per column (in Table 1), not again for the cross-building runs."""
+    from idol_lightning.evaluation import tables
+
+    tuned_for, tune = [], tables.tune_methods
+    monkeypatch.setattr(tables, "tune_methods", lambda methods, validation, label, out_dir=None: (
+        tuned_for.append(label), tune(methods, validation, label, out_dir))[1])
+    spec = {**load_spec(TABLE1_SPEC), "methods": ["vqf", "orientnet_ekf_tuned"]}
+    result = run_table(spec, tmp_path / "t", orientnet_runs=[sweeps / "orientnet"], cross_building=True, wandb=False)
+    assert sorted(tuned_for) == BUILDINGS
+    cross = result["cross_building"]["rows"]
+    assert set(cross) == {"orientnet_ekf_tuned, trained in building1", "orientnet_ekf_tuned, trained in building3",
+                          "vqf (untrained, reference)"}
+    assert all(math.isfinite(v) for row in cross.values() for v in row.values())
 
 
 # ------------------------------------------------------------------- prepared run folders

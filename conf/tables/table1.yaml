@@ -23,6 +23,8 @@ pooled: true             # then the columns over every step of every column: all
 heading_aligned:         # also <name>_heading_aligned.md / .csv: every method aligned by heading
   title: "Table 1, every method aligned by heading: orientation error (rad)"
 diagnostics: true        # what OrientNet's error is made of: orientnet_diagnostics.md / .json
+oracle_sigma: false      # --oracle-sigma: the diagnostics also run the chosen EKF with Σ from the true error
+                         # (one more OrientNet pass and the EKF grid per column: minutes on mini)
 cross_building: false    # --cross-building: each column's learned methods on the other columns' test sets
 wandb: true              # the tables and figures to one W&B run in <out>/wandb (--no-wandb: off)
 # torch threads while evaluating (--torch-threads N): batch-1 LSTM steps are too small to share; on a

@@ -57,6 +57,9 @@ def build_parser(prog: str = "idol-eval table", description: str = TABLE_HELP,
                              help="Brossard sweep / run folders (train.py +experiment=table1_brossard)")
     orientation.add_argument("--cross-building", action="store_true",
                              help="also test each building's learned methods in the other buildings")
+    orientation.add_argument("--oracle-sigma", action="store_true",
+                             help="the OrientNet diagnostics also run the chosen EKF with its covariance replaced by "
+                                  "the true error (an upper bound on what better uncertainty could give)")
     if spec is None:
         position = parser.add_argument_group("position tables")
         position.add_argument("--position-runs", type=Path, default=None, metavar="DIR",
@@ -74,8 +77,8 @@ def build_parser(prog: str = "idol-eval table", description: str = TABLE_HELP,
                              "for orientation tables, conf/methods/position.yaml for position tables)")
     parser.add_argument("--no-wandb", action="store_true", help="do not log the tables and figures to W&B")
     parser.add_argument("--torch-threads", type=int, default=None, metavar="N",
-                        help="torch threads while evaluating (default: the spec's torch_threads; Table 1: 1, "
-                             "batch-1 LSTM steps are too small to share)")
+                        help="torch threads while evaluating (default: the spec's torch_threads, else $IDOL_TORCH_THREADS, "
+                             "else 1: batch-1 LSTM steps are too small to share)")
     return parser
 
 
@@ -98,7 +101,8 @@ def main(argv: Sequence[str] | None = None, prog: str = "idol-eval table", descr
                            position_runs=getattr(args, "position_runs", None),
                            orientation_runs=getattr(args, "orientation_runs", None),
                            orientnet_runs=args.orientnet_runs, brossard_runs=args.brossard_runs,
-                           cross_building=args.cross_building or None, wandb=not args.no_wandb,
+                           cross_building=args.cross_building or None, oracle_sigma=args.oracle_sigma or None,
+                           wandb=not args.no_wandb,
                            torch_threads=args.torch_threads)
     except Exception as err:  # bad input: one line and status 2, not a traceback
         found = find_user_error(err) or (err if isinstance(err, ValueError) else None)

@@ -55,6 +55,7 @@ Orientation tables (``table1.yaml``):
 - ``heading_aligned: {title}``: also ``<name>_heading_aligned.md`` / ``.csv``, every method scored
   with one heading offset per trajectory (a check on each method's own alignment);
 - ``diagnostics``: what OrientNet's error is made of (``orientnet_diagnostics.md`` / ``.json``);
+  ``oracle_sigma``: with it the oracle-σ EKF (``--oracle-sigma``; default off, it costs an EKF grid per column);
 - ``cross_building``: also ``cross_building.md`` / ``.csv``, each column's learned methods on the
   other columns' test sets (``--cross-building``);
 - ``wandb``: the CSV tables and every figure to one W&B run in ``out_dir/wandb``;
@@ -111,6 +112,7 @@ from idol_lightning.evaluation.runs import (
 from idol_lightning.evaluation.scorer import score
 from idol_lightning.evaluation.trajectory_figures import ate_cdf_figure, position_error_figure, trajectory_figure
 from idol_lightning.paths import CONFIG_DIR
+from idol_lightning.utils.threads import set_torch_threads
 
 log = logging.getLogger(__name__)
 
@@ -178,16 +180,17 @@ def run_table(spec: Mapping[str, Any], out_dir: Path, *, methods_cfg: Optional[M
               methods_config: Optional[Path] = None, only: Optional[Sequence[str]] = None,
               position_runs: Optional[Path] = None, orientation_runs: Optional[Path] = None,
               orientnet_runs: Sequence[Path] = (), brossard_runs: Sequence[Path] = (),
-              cross_building: Optional[bool] = None, wandb: bool = True,
+              cross_building: Optional[bool] = None, oracle_sigma: Optional[bool] = None, wandb: bool = True,
               torch_threads: Optional[int] = None) -> dict[str, Any]:
     """Run the table ``spec`` (module doc) into ``out_dir``: the one entry point for every table.
 
     ``methods_cfg``: the methods node; default: loaded from ``methods_config`` (else the spec's,
     else its kind's), only the ``only`` methods when given. A position table takes
     ``position_runs`` (and ``orientation_runs`` for the learned orientation source), an
-    orientation table ``orientnet_runs`` / ``brossard_runs`` and ``cross_building`` (None: the
-    spec's). ``wandb``: log to W&B where the spec says ``wandb: true``; ``torch_threads``: default
-    the spec's. Returns :func:`position_table`'s or :func:`orientation_table`'s result (``rows``,
+    orientation table ``orientnet_runs`` / ``brossard_runs``, ``cross_building`` and
+    ``oracle_sigma`` (None: the spec's). ``wandb``: log to W&B where the spec says ``wandb: true``; ``torch_threads``: default
+    the spec's, else ``IDOL_TORCH_THREADS`` (1: a table shares the cores with trainings under
+    ``make -j``). Returns :func:`position_table`'s or :func:`orientation_table`'s result (``rows``,
     ``failed``, ``tables``, ``figures``, ``notes``) with ``markdown``: the tables to show, in order.
     """
     spec, out_dir = dict(spec), Path(out_dir)
@@ -195,9 +198,9 @@ def run_table(spec: Mapping[str, Any], out_dir: Path, *, methods_cfg: Optional[M
     if kind == ORIENTATION_TABLE and (position_runs is not None or orientation_runs is not None):
         raise ConfigError(f"table {name} is an orientation table: it takes the runs of {spec['runs']} "
                           f"(--orientnet-runs, --brossard-runs), not position runs")
-    if kind == POSITION_TABLE and (orientnet_runs or brossard_runs or cross_building):
+    if kind == POSITION_TABLE and (orientnet_runs or brossard_runs or cross_building or oracle_sigma):
         raise ConfigError(f"table {name} is a position table: it takes --position-runs (and --orientation-runs), "
-                          f"not --orientnet-runs, --brossard-runs or --cross-building")
+                          f"not --orientnet-runs, --brossard-runs, --cross-building or --oracle-sigma")
     if kind == POSITION_TABLE and position_runs is None:
         raise ConfigError(f"table {name} is a position table: give its runs (--position-runs DIR)")
     if methods_cfg is None:
@@ -209,6 +212,10 @@ def run_table(spec: Mapping[str, Any], out_dir: Path, *, methods_cfg: Optional[M
         import torch
 
         torch.set_num_threads(int(threads))
+    else:
+        set_torch_threads()  # the commands' convention: IDOL_TORCH_THREADS, default 1 (idol_lightning.utils.threads)
+    if oracle_sigma is not None:
+        spec["oracle_sigma"] = bool(oracle_sigma)
     if kind == ORIENTATION_TABLE:
         result = orientation_table(spec, methods_cfg, orientnet_runs, brossard_runs, out_dir, cross_building)
         config = {"orientnet_runs": [str(p) for p in orientnet_runs], "brossard_runs": [str(p) for p in brossard_runs]}
@@ -685,7 +692,8 @@ def orientation_table(spec: Mapping[str, Any], methods_cfg: Mapping[str, Any], o
     result.update(experiments=experiments, left_out=skipped, failed=failed,
                   notes=[*result["tuning_notes"], *notes])
     if spec.get("cross_building", False) if cross is None else cross:
-        result["cross_building"] = cross_building(experiments, methods_cfg, result["rows"], out_dir, notes)
+        result["cross_building"] = cross_building(experiments, methods_cfg, result["rows"], out_dir, notes,
+                                                  tuned=result["methods"])
     return result
 
 
@@ -757,11 +765,13 @@ def benchmark_columns(experiments: Sequence[tuple[str, Any, Sequence[Trajectory]
     training trajectories) tunes the methods that need it (:func:`tune_methods`). Where a column's
     OrientNet methods run, what the network's error is made of goes to
     ``out_dir/orientnet_diagnostics.{md,json}`` (:mod:`~idol_lightning.evaluation.orientnet_diagnostics`),
-    with the oracle-σ EKF where a tuned OrientNet + EKF choice (``OrientNetEkfChoiceMethod``) runs on
-    the column's OrientNet checkpoint (the first such row; the oracle re-tuned on ``validation``).
+    with the oracle-σ EKF where the spec says ``oracle_sigma`` and a tuned OrientNet + EKF choice
+    (``OrientNetEkfChoiceMethod``) runs on the column's OrientNet checkpoint (the first such row;
+    the oracle re-tuned on ``validation``).
     ``failed``: failures found before (:func:`left_out_cells`), shown in their cells (a failed
     column is shown after the measured ones' order). Returns ``{"rows", "buildings": {label:
-    run_orientation_benchmark result}, "tables", "figures", "tuning_notes", "diagnostics"}``.
+    run_orientation_benchmark result}, "tables", "figures", "tuning_notes", "diagnostics", "methods":
+    {label: the column's methods, tuned}}``.
     """
     from idol_lightning.evaluation.orientation_methods import (OrientNetEkfChoiceMethod, checkpoint_map,
                                                                instantiate_methods, orientnet_predictor)
@@ -775,17 +785,18 @@ def benchmark_columns(experiments: Sequence[tuple[str, Any, Sequence[Trajectory]
     if len(set(labels)) != len(labels):
         raise ValueError(f"{name}: building labels must be unique, got {labels}")
     out_dir = Path(out_dir)
-    runs, pooled, tuning_notes, diagnostics = {}, {}, [], {}
+    runs, pooled, tuning_notes, diagnostics, column_methods = {}, {}, [], {}, {}
     for label, checkpoints, trajectories in experiments:
         methods, tuned = tune_methods(instantiate_methods(methods_cfg, checkpoints),
                                       (validation or {}).get(label), label, out_dir / label)
+        column_methods[label] = methods
         orientnet = checkpoint_map(checkpoints).get(ORIENTNET)
         runs_orientnet = any(m.needs_checkpoint == ORIENTNET for m in methods)
         if spec.get("diagnostics", True) and orientnet and runs_orientnet and any(t.q_gt is not None
                                                                                   for t in trajectories):
             diagnostics[label] = diagnose(orientnet_predictor(orientnet), trajectories)
             chosen = next((m for m in methods if isinstance(m, OrientNetEkfChoiceMethod) and m.tuning is not None
-                           and m.checkpoint == orientnet), None)
+                           and m.checkpoint == orientnet), None) if spec.get("oracle_sigma", False) else None
             if chosen is not None:
                 diagnostics[label][ORACLE] = oracle_sigma_ekf(chosen, trajectories, (validation or {}).get(label, ()))
         tuning_notes += tuned
@@ -829,15 +840,18 @@ def benchmark_columns(experiments: Sequence[tuple[str, Any, Sequence[Trajectory]
     if diagnostics:
         tables.update({f"diagnostics_{k}": v for k, v in write_diagnostics(diagnostics, out_dir).items()})
     return {"rows": rows, "buildings": runs, "tables": tables, "figures": figures, "tuning_notes": tuning_notes,
-            "diagnostics": diagnostics}
+            "diagnostics": diagnostics, "methods": column_methods}
 
 
 def cross_building(experiments: Sequence[Experiment], methods_cfg: Mapping[str, Any], table_rows: Mapping[str, Any],
-                   out_dir: Path, notes: Sequence[str] = ()) -> dict[str, Any]:
+                   out_dir: Path, notes: Sequence[str] = (),
+                   tuned: Optional[Mapping[str, Sequence]] = None) -> dict[str, Any]:
     """Learned methods trained in one column's building, tested in every other building of the same dataset.
 
     ``table_rows``: :func:`benchmark_columns`'s ``rows`` (the diagonal and the reference rows come
     from it). Each off-diagonal pair is a benchmark run in ``out_dir/cross_building/<train>_on_<test>/``.
+    ``tuned``: :func:`benchmark_columns`'s ``methods`` (each column's methods, already tuned on its
+    validation trajectories), reused rather than tuned again; a column without them is tuned here.
     Returns ``{"rows": {row name: {test label: RMSE}}, "columns": [...], "tables": {...}}``.
     """
     from idol_lightning.evaluation.orientation_methods import instantiate_methods
@@ -846,7 +860,10 @@ def cross_building(experiments: Sequence[Experiment], methods_cfg: Mapping[str, 
     columns = [e.label for e in experiments]
     cells: dict[tuple[str, str], dict[str, float]] = {}  # (method, training label) → {test label: RMSE}
     for train in experiments:
-        methods, _ = tune_methods(instantiate_methods(learned, train.checkpoints), train.validation, train.label)
+        if tuned and train.label in tuned:
+            methods = [m for m in tuned[train.label] if m.name in learned]
+        else:
+            methods, _ = tune_methods(instantiate_methods(learned, train.checkpoints), train.validation, train.label)
         for test in experiments:
             if test.dataset != train.dataset:
                 continue
