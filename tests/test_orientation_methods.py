@@ -312,8 +312,8 @@ def test_methods_config_composes_and_instantiates(checkpoint, caplog):
     cfg.vqf.calibration = "auto"
     assert isinstance(learned["orientnet_ekf"], om.OrientNetEkfMethod) and "brossard" not in learned
     both = om.instantiate_methods(cfg, {"orientnet": checkpoint, "brossard": "b.ckpt"})
-    assert [m.name for m in both][-6:] == ["brossard", "orientnet", "orientnet_ekf", "orientnet_ekf_chosen",
-                                           "orientnet_ekf_tuned", "orientnet_ekf_bias"]
+    assert [m.name for m in both][-7:] == ["brossard", "orientnet", "orientnet_ekf", "orientnet_ekf_chosen",
+                                           "orientnet_ekf_tuned", "orientnet_ekf_bias", "orientnet_ekf_sigma_model"]
     assert learned["orientnet_ekf_bias"].gyro_bias == {"bias_walk": 1e-10, "bias_sigma": 0.02, "gate": 16.27}
     assert learned["orientnet_ekf_tuned"].needs_tuning and not learned["orientnet_ekf"].needs_tuning
     with pytest.raises(ValueError, match="unknown checkpoint kinds"):

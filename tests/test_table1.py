@@ -28,8 +28,9 @@ pytestmark = pytest.mark.usefixtures("one_torch_thread")
 REPO = Path(__file__).resolve().parents[1]
 BROAD = BROAD_ROOT
 ALL_METHODS = ["api", "gyro", "madgwick", "mahony", "vqf", "muse", "brossard", "orientnet", "orientnet_ekf",
-               "orientnet_ekf_chosen", "orientnet_ekf_tuned", "orientnet_ekf_bias"]
-LEARNED = ["brossard", "orientnet", "orientnet_ekf", "orientnet_ekf_chosen", "orientnet_ekf_tuned", "orientnet_ekf_bias"]
+               "orientnet_ekf_chosen", "orientnet_ekf_tuned", "orientnet_ekf_bias", "orientnet_ekf_sigma_model"]
+LEARNED = ["brossard", "orientnet", "orientnet_ekf", "orientnet_ekf_chosen", "orientnet_ekf_tuned", "orientnet_ekf_bias",
+           "orientnet_ekf_sigma_model"]
 BUILDINGS = ["building1", "building3"]
 
 
@@ -121,6 +122,9 @@ def test_table1_has_a_row_per_method_and_a_finite_column_per_building(table):
         assert tuned["rmse"] == min(tuned["grid"].values()) and tuned["trajectories"]
         assert chosen["rmse"] == min(min(g.values()) for g in chosen["grid"].values()) <= tuned["rmse"]
         assert f"variant {chosen['variant']} (" in md
+        modelled = tuning["orientnet_ekf_sigma_model"]  # the same choice, on the re-predicted Σ fitted first
+        assert set(modelled["variants"]) == set(chosen["variants"]) and modelled["trajectories"] == chosen["trajectories"]
+        assert set(modelled["sigma_model"]["weights"]) == {"tilt", "heading"}
     for building in BUILDINGS:
         assert (table / building / "table1.md").is_file()
         assert (table / building / "orientation_error_cdf.png").is_file()

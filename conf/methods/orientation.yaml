@@ -113,6 +113,15 @@ orientnet_ekf_bias:
     q_scale: [1.0e-6, 1.0e-7, 1.0e-8, 1.0e-9]
     r_scale: [1.0, 10.0, 100.0, 1000.0]
   calibrate_sigma: true
+# Beyond the paper: Table 1's EKF choice (the same variants and grid) fed a covariance re-predicted from
+# the inputs in place of OrientNet's own (calibration/orientnet_sigma.py): the variance of the network's
+# heading and tilt errors (world frame) as a log-linear function of its own σ, the calibrated field's
+# magnitude and dip, the motion, and how far q̂ turned against the gyro, fitted first by the Gaussian NLL of
+# the true error on the same validation trajectories (never the test set). q̂ is OrientNet's, unchanged.
+orientnet_ekf_sigma_model:
+  <<: *orientnet_ekf_chosen
+  _target_: idol_lightning.evaluation.orientation_methods.OrientNetEkfSigmaModelMethod
+  ridge: 1.0e-3          # L2 penalty on the standardised features' weights
 # Rows with runs of their own (beyond the paper): OrientNet trained otherwise, its checkpoint the run
 # of the column's building under the folder `runs` beside the table's OrientNet runs (e.g.
 # outputs/table1/mini/orientnet_magnetometer_off beside outputs/table1/mini/orientnet). Table 1

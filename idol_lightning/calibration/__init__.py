@@ -1,4 +1,5 @@
-"""Sensor calibration: magnetometer hard/soft iron by ellipsoid fit, per building or per recording."""
+"""Sensor calibration: magnetometer hard/soft iron by ellipsoid fit, per building or per recording; OrientNet's
+covariance re-predicted from the inputs (:mod:`~idol_lightning.calibration.orientnet_sigma`, imported from there)."""
 from idol_lightning.calibration.magnetometer import (
     MagCalibration,
     calibration_samples,

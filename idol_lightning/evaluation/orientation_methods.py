@@ -330,17 +330,22 @@ class OrientNetEkfMethod(OrientNetMethod):
         if self.needs_tuning:
             raise ValueError(f"method '{self.name}' has a tuning grid but was not tuned (call tune_on with the "
                              f"fit split's validation trajectories first)")
-        ((q, P),) = self._fuse(traj, *self.predictor.orientnet(traj), self.gyro_bias, [(self.q_scale, self.r_scale)])
+        ((q, P),) = self._fuse(traj, *self.measurements(traj), self.gyro_bias, [(self.q_scale, self.r_scale)])
         return MethodOutput(q=q, cov=self.cov_scale * P)
+
+    def measurements(self, traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
+        """What the EKF is fed for ``traj``: OrientNet's ``q (N, 4)`` device → world and ``Σ (N, 3, 3)`` rad²."""
+        return self.predictor.orientnet(traj)
 
     # -------------------------------------------------------------- the search, shared by subclasses
 
     def _tuning_set(self, trajectories: Sequence[Trajectory]) -> tuple[list[Trajectory], list[tuple]]:
-        """The trajectories with ground truth and OrientNet's ``(q, Σ)`` on each, computed once for every grid cell."""
+        """The trajectories with ground truth and the EKF's measurements on each (:meth:`measurements`),
+        computed once for every grid cell."""
         usable = [t for t in trajectories if t.q_gt is not None and np.isfinite(t.q_gt).all(axis=1).any()]
         if not usable:
             raise ValueError(f"method '{self.name}': no trajectory with ground truth to tune the EKF on")
-        return usable, [self.predictor.orientnet(t) for t in usable]
+        return usable, [self.measurements(t) for t in usable]
 
     def rmse_with(self, trajectories: Sequence[Trajectory], measurements: Sequence[tuple],
                   cells: Optional[Sequence[tuple[float, float]]] = None) -> dict[tuple[float, float], float]:
@@ -486,6 +491,43 @@ class OrientNetEkfChoiceMethod(OrientNetEkfMethod):
                  chosen, describe_filter(self.gyro_bias), self.q_scale, self.r_scale, len(usable),
                  self.tuning["rmse"])
         return self.tuning
+
+
+class OrientNetEkfSigmaModelMethod(OrientNetEkfChoiceMethod):
+    """:class:`OrientNetEkfChoiceMethod` fed a re-predicted covariance in place of OrientNet's own (beyond
+    the paper; :mod:`~idol_lightning.calibration.orientnet_sigma`): :meth:`tune_on` first fits the
+    :class:`~idol_lightning.calibration.orientnet_sigma.SigmaModel` on the held-out training
+    trajectories (OrientNet's ``q̂`` against the truth), then chooses the variant and cell on the
+    same trajectories with the model's ``Σ``. ``q̂`` is OrientNet's, unchanged."""
+
+    name = "orientnet_ekf_sigma_model"
+
+    def __init__(self, *args: Any, ridge: float = 1e-3, **kwargs: Any) -> None:
+        if not ridge >= 0:
+            raise ValueError(f"OrientNetEkfSigmaModelMethod: ridge must be >= 0, got {ridge}")
+        self.ridge = float(ridge)
+        self.sigma_model = None  # the fitted SigmaModel (tune_on)
+        super().__init__(*args, **kwargs)
+
+    def measurements(self, traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
+        """OrientNet's ``q̂`` with the fitted model's ``Σ`` (rad²); refuses before :meth:`tune_on`."""
+        if self.sigma_model is None:
+            raise ValueError(f"method '{self.name}' fits its covariance model in tune_on (call it with the fit "
+                             f"split's validation trajectories first)")
+        q, cov = self.predictor.orientnet(traj)
+        return q, self.sigma_model.covariance(traj, q, cov, self.predictor.calibration_for(traj))
+
+    def tune_on(self, trajectories: Sequence[Trajectory]) -> dict[str, Any]:
+        """Fit the covariance model on ``trajectories`` (never the test set), then choose the EKF as the
+        parent does; the record adds ``sigma_model`` (:meth:`SigmaModel.describe`)."""
+        from idol_lightning.calibration.orientnet_sigma import SigmaModel
+
+        usable = [t for t in trajectories if t.q_gt is not None and np.isfinite(t.q_gt).all(axis=1).any()]
+        samples = [(t, *self.predictor.orientnet(t), self.predictor.calibration_for(t)) for t in usable]
+        self.sigma_model = SigmaModel.fit(samples, ridge=self.ridge)
+        record = super().tune_on(usable)
+        record["sigma_model"] = self.sigma_model.describe()
+        return record
 
 
 class BrossardMethod(OrientationMethod):

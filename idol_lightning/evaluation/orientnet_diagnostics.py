@@ -177,7 +177,7 @@ def oracle_sigma_ekf(method: OrientNetEkfMethod, trajectories: Sequence[Trajecto
 
     def measurements(trajs: Sequence[Trajectory]) -> tuple[list, list]:
         """OrientNet's ``(q̂, Σ)`` on each of ``trajs``, and the same ``q̂`` with the oracle Σ."""
-        own = [method.predictor.orientnet(t) for t in trajs]
+        own = [method.measurements(t) for t in trajs]
         return own, [(q, oracle_covariance(q, cov, t.q_gt, floor)) for t, (q, cov) in zip(trajs, own)]
 
     cell = (method.q_scale, method.r_scale)
