@@ -188,7 +188,7 @@ CELLS_ablation-curriculum = $(CURRICULUM_CELLS)
 CELLS_ablation-magnetometer = $(MAGNETOMETER_CELLS)
 CELLS_ablation-tbptt = $(TBPTT_CELLS)
 # The order make -j starts the reproduction's jobs in (measured on mini, minutes on one core): Table 1's cells
-# first, so that its evaluation (11 min, the longest) runs beside the position trainings rather than alone at
+# first, so that its evaluation (7.6 min, the longest) runs beside the position trainings rather than alone at
 # the end (make starts a table when its turn in this list comes and its cells are done, not earlier), then the
 # rest of the cells longest first, then the other tables longest first.
 REPRODUCE_ORDER := cell/$(T1)/orientnet/b1 cell/$(T1)/orientnet_magnetometer_off/b1 \
