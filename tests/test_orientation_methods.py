@@ -290,7 +290,8 @@ def test_methods_config_composes_and_instantiates(checkpoint, caplog):
     ablations = {f"{m}_{runs}" for m in ("orientnet", "orientnet_ekf_chosen")
                  for runs in ("magnetometer_off", "tbptt", "finetuned", "augmented")}  # rows with runs of their own
     assert set(cfg) == {"api", "gyro", "madgwick", "mahony", "vqf", "muse", "brossard", "orientnet",
-                        "orientnet_ekf", "orientnet_ekf_chosen", "orientnet_ekf_tuned", "orientnet_ekf_bias", *ablations}
+                        "orientnet_ekf", "orientnet_ekf_chosen", "orientnet_ekf_tuned", "orientnet_ekf_bias",
+                        "orientnet_ekf_sigma_model", *ablations}
     assert all("runs" in cfg[m] for m in ablations)
     for node in cfg.values():
         hydra.utils.get_class(node._target_)

@@ -48,24 +48,26 @@ class _Predictor:
         return self.outputs[traj.meta.name][2]
 
 
-class _SigmaModelEkf(om.OrientNetEkfSigmaModelMethod):
-    def __init__(self, outputs, **kwargs):
-        super().__init__("no checkpoint", **kwargs)
-        self._predictor = _Predictor(outputs)
+class _OnTable:
+    """Mixin: the method's 'network' is a :class:`_Predictor` over given outputs, not a checkpoint."""
 
     @property
     def predictor(self):
         return self._predictor
 
 
-class _Chosen(om.OrientNetEkfChoiceMethod):
-    def __init__(self, outputs, **kwargs):
-        super().__init__("no checkpoint", **kwargs)
-        self._predictor = _Predictor(outputs)
+class _SigmaModelEkf(_OnTable, om.OrientNetEkfSigmaModelMethod):
+    pass
 
-    @property
-    def predictor(self):
-        return self._predictor
+
+class _Chosen(_OnTable, om.OrientNetEkfChoiceMethod):
+    pass
+
+
+def _method(cls, outputs, **kwargs):
+    method = cls("no checkpoint", **kwargs)
+    method._predictor = _Predictor(outputs)
+    return method
 
 
 def test_trailing_mean_uses_only_the_past():
@@ -96,8 +98,8 @@ def test_the_fitted_sigma_flags_the_disturbed_stretch_and_the_ekf_rides_through_
     assert model.describe()["weights"]["heading"]["field_norm_dev_1s"] > 0
     outputs = {t.meta.name: (q, cov, cal) for t, q, cov, cal in (fit, test)}
     variants = {"no_bias": {"bias_walk": 0.0, "bias_sigma": 0.0, "gate": None}, "bias": BIAS_STATE}
-    sigma_model = _SigmaModelEkf(outputs, variants=variants, tune=TUNE)
-    chosen = _Chosen(outputs, variants=variants, tune=TUNE)
+    sigma_model = _method(_SigmaModelEkf, outputs, variants=variants, tune=TUNE)
+    chosen = _method(_Chosen, outputs, variants=variants, tune=TUNE)
     record = sigma_model.tune_on([fit[0]])
     chosen.tune_on([fit[0]])
     assert set(record["sigma_model"]["weights"]["tilt"]) == {*FEATURES, "bias"}
@@ -107,11 +109,11 @@ def test_the_fitted_sigma_flags_the_disturbed_stretch_and_the_ekf_rides_through_
 
 def test_the_method_refuses_to_run_before_its_model_is_fitted():
     traj, q, cov, cal = _disturbed("building1/known/0", 0, 100, 200)
-    method = _SigmaModelEkf({traj.meta.name: (q, cov, cal)}, variants={"paper": None}, tune=TUNE)
+    method = _method(_SigmaModelEkf, {traj.meta.name: (q, cov, cal)}, variants={"paper": None}, tune=TUNE)
     with pytest.raises(ValueError, match="tune_on"):
         method(traj)
     with pytest.raises(ValueError, match="ridge must be >= 0"):
-        _SigmaModelEkf({}, variants={"paper": None}, tune=TUNE, ridge=-1.0)
+        _method(_SigmaModelEkf, {}, variants={"paper": None}, tune=TUNE, ridge=-1.0)
 
 
 def test_fit_needs_ground_truth():

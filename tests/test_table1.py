@@ -28,9 +28,8 @@ pytestmark = pytest.mark.usefixtures("one_torch_thread")
 REPO = Path(__file__).resolve().parents[1]
 BROAD = BROAD_ROOT
 ALL_METHODS = ["api", "gyro", "madgwick", "mahony", "vqf", "muse", "brossard", "orientnet", "orientnet_ekf",
-               "orientnet_ekf_chosen", "orientnet_ekf_tuned", "orientnet_ekf_bias", "orientnet_ekf_sigma_model"]
-LEARNED = ["brossard", "orientnet", "orientnet_ekf", "orientnet_ekf_chosen", "orientnet_ekf_tuned", "orientnet_ekf_bias",
-           "orientnet_ekf_sigma_model"]
+               "orientnet_ekf_chosen", "orientnet_ekf_tuned", "orientnet_ekf_bias"]
+LEARNED = ["brossard", "orientnet", "orientnet_ekf", "orientnet_ekf_chosen", "orientnet_ekf_tuned", "orientnet_ekf_bias"]
 BUILDINGS = ["building1", "building3"]
 
 
@@ -122,9 +121,6 @@ def test_table1_has_a_row_per_method_and_a_finite_column_per_building(table):
         assert tuned["rmse"] == min(tuned["grid"].values()) and tuned["trajectories"]
         assert chosen["rmse"] == min(min(g.values()) for g in chosen["grid"].values()) <= tuned["rmse"]
         assert f"variant {chosen['variant']} (" in md
-        modelled = tuning["orientnet_ekf_sigma_model"]  # the same choice, on the re-predicted Σ fitted first
-        assert set(modelled["variants"]) == set(chosen["variants"]) and modelled["trajectories"] == chosen["trajectories"]
-        assert set(modelled["sigma_model"]["weights"]) == {"tilt", "heading"}
     for building in BUILDINGS:
         assert (table / building / "table1.md").is_file()
         assert (table / building / "orientation_error_cdf.png").is_file()
@@ -161,6 +157,23 @@ def test_cross_building_table(table):
         ref = rows[f"{method} (untrained, reference)"]
         assert [float(ref[b]) for b in BUILDINGS] == pytest.approx([float(table1_rows[method][b]) for b in BUILDINGS])
     assert list(rows)[:len(LEARNED) * len(BUILDINGS)] == [f"{m}, trained in {b}" for m in LEARNED for b in BUILDINGS]
+
+
+def test_an_opt_in_method_runs_only_when_named(sweeps, tmp_path):
+    """``orientnet_ekf_sigma_model`` (``opt_in: true``) is not a row of ``methods: all`` (the ``table``
+    fixture) but runs when named with ``--methods``: the same EKF choice, on the re-predicted Σ fitted first."""
+    assert "orientnet_ekf_sigma_model" not in _read_csv(Path(sweeps / "table" / "table1.csv"))
+    out = tmp_path / "named"
+    assert table1_main(["--orientnet-runs", str(sweeps / "orientnet"), "--methods",
+                        "vqf,orientnet_ekf_chosen,orientnet_ekf_sigma_model", "--no-wandb", "--out", str(out)]) == 0
+    rows = _read_csv(out / "table1.csv")
+    assert list(rows) == ["vqf", "orientnet_ekf_chosen", "orientnet_ekf_sigma_model"]
+    assert all(math.isfinite(float(rows["orientnet_ekf_sigma_model"][b])) for b in BUILDINGS)
+    for building in BUILDINGS:
+        tuning = json.loads((out / building / "tuning.json").read_text())
+        modelled, chosen = tuning["orientnet_ekf_sigma_model"], tuning["orientnet_ekf_chosen"]
+        assert set(modelled["variants"]) == set(chosen["variants"]) and modelled["trajectories"] == chosen["trajectories"]
+        assert set(modelled["sigma_model"]["weights"]) == {"tilt", "heading"}
 
 
 def test_cross_building_reuses_each_columns_tuned_methods(sweeps, tmp_path, monkeypatch):

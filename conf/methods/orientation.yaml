@@ -118,10 +118,13 @@ orientnet_ekf_bias:
 # heading and tilt errors (world frame) as a log-linear function of its own σ, the calibrated field's
 # magnitude and dip, the motion, and how far q̂ turned against the gyro, fitted first by the Gaussian NLL of
 # the true error on the same validation trajectories (never the test set). q̂ is OrientNet's, unchanged.
+# Opt-in (not in Table 1's `methods: all`; name it: idol-eval table1 --methods api,vqf,orientnet_ekf_chosen,
+# orientnet_ekf_sigma_model ...): it did not beat orientnet_ekf_chosen at paper scale (README).
 orientnet_ekf_sigma_model:
   <<: *orientnet_ekf_chosen
   _target_: idol_lightning.evaluation.orientation_methods.OrientNetEkfSigmaModelMethod
   ridge: 1.0e-3          # L2 penalty on the standardised features' weights
+  opt_in: true
 # Rows with runs of their own (beyond the paper): OrientNet trained otherwise, its checkpoint the run
 # of the column's building under the folder `runs` beside the table's OrientNet runs (e.g.
 # outputs/table1/mini/orientnet_magnetometer_off beside outputs/table1/mini/orientnet). Table 1

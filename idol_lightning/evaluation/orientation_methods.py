@@ -47,6 +47,7 @@ from idol_lightning.baselines.orientation import MuseParams, gyro_integration, m
 from idol_lightning.baselines.orientation.brossard import brossard
 from idol_lightning.calibration.magnetometer import MagCalibration, calibration_samples, fit_ellipsoid
 from idol_lightning.data.trajectory import Trajectory
+from idol_lightning.evaluation.runs import OPT_IN
 from idol_lightning.evaluation.scorer import aligned_errors
 from idol_lightning.filters import GyroBiasEKF
 from idol_lightning.methods.base import Method, MethodOutput
@@ -593,7 +594,7 @@ def instantiate_methods(cfg: Mapping[str, Any], checkpoints: Checkpoints = None)
     methods: list[OrientationMethod] = []
     for key, node in cfg.items():
         runs = node.get("runs")
-        node = {k: v for k, v in node.items() if k != "runs"}
+        node = {k: v for k, v in node.items() if k not in ("runs", OPT_IN)}
         if "_target_" not in node:
             raise ValueError(f"methods.{key}: no _target_ (expected a class from {__name__})")
         cls = hydra.utils.get_class(node["_target_"])

@@ -21,6 +21,9 @@ from idol_lightning.paths import CONFIG_DIR
 
 log = logging.getLogger(__name__)
 
+# A methods-config key: ``opt_in: true`` leaves the method out of a table's ``methods: all`` (name it to run it).
+OPT_IN = "opt_in"
+
 # Checkpoint kinds, as in evaluation.orientation_methods.
 ORIENTNET, BROSSARD, POSITION = "orientnet", "brossard", "position"
 DEFAULT_METHODS = CONFIG_DIR / "methods" / "orientation.yaml"

@@ -8,7 +8,8 @@ A table is a YAML spec in ``conf/tables/``, run by :func:`run_table` (``idol-eva
 - ``columns``: the data selections (per kind, below);
 - ``methods``: the rows, names of the methods config's entries (``conf/methods/position.yaml``,
   ``conf/methods/orientation.yaml``; another with ``methods_config:``, a path under ``conf/``);
-  an orientation table may say ``all`` (every method of its config, in its order);
+  an orientation table may say ``all`` (every method of its config, in its order, but rows with runs
+  of their own and ``opt_in: true`` ones, which run when named: a spec's list, ``--methods``);
 - ``metrics``: scorer keys (``ate``, ``t_rte``, ``d_rte`` in m; ``orient_rmse`` in rad);
 - ``checkpoint``: ``best`` (a run's best validation epoch, the default) or ``last`` (its final epoch);
 - ``paper``: the paper's numbers ``{method: {column label: [values in metric order]}}``, written
@@ -101,6 +102,7 @@ from idol_lightning.evaluation.runner import run_methods, tune_methods
 from idol_lightning.evaluation.runs import (
     BROAD_LABEL,
     BROSSARD,
+    OPT_IN,
     ORIENTNET,
     POSITION,
     TrainedRun,
@@ -207,6 +209,8 @@ def run_table(spec: Mapping[str, Any], out_dir: Path, *, methods_cfg: Optional[M
         methods_cfg = load_methods_config(Path(methods_config) if methods_config else methods_config_path(spec), only)
     if only and isinstance(spec["methods"], list):
         spec["methods"] = [m for m in spec["methods"] if m in only]
+    elif only and spec["methods"] == "all":  # the rows named, opt-in ones included
+        spec["methods"] = [m for m in methods_cfg if m in only]
     threads = torch_threads or spec.get("torch_threads")
     if threads:
         import torch
@@ -665,8 +669,8 @@ def orientation_table(spec: Mapping[str, Any], methods_cfg: Mapping[str, Any], o
         if unknown:
             raise ConfigError(f"table {name}: methods {unknown} are not in the methods config ({sorted(methods_cfg)})")
         methods_cfg = {k: methods_cfg[k] for k in spec["methods"]}
-    else:  # rows with runs of their own (ablations) are listed by name in their tables
-        methods_cfg = {k: node for k, node in methods_cfg.items() if "runs" not in node}
+    else:  # rows with runs of their own (ablations) and opt-in rows are listed by name (a spec, --methods)
+        methods_cfg = {k: node for k, node in methods_cfg.items() if "runs" not in node and not node.get(OPT_IN)}
     runs, skipped = [], []
     for kind in kinds:
         if given[kind]:
