@@ -93,6 +93,11 @@ def _from_true_start(traj: Trajectory, q_rel: np.ndarray) -> np.ndarray:
     return align_orientation(q_rel, traj.q_gt, at=_first_finite(traj.q_gt))
 
 
+def with_ground_truth(trajectories: Sequence[Trajectory]) -> list[Trajectory]:
+    """The trajectories with a finite ground-truth orientation somewhere (the ones a tuning or a score can use)."""
+    return [t for t in trajectories if _need_ground_truth(t) is None]
+
+
 def _need_ground_truth(traj: Trajectory) -> Optional[str]:
     if traj.q_gt is None or not np.isfinite(traj.q_gt).all(axis=1).any():
         return "no finite ground-truth orientation to start from"
@@ -343,7 +348,7 @@ class OrientNetEkfMethod(OrientNetMethod):
     def _tuning_set(self, trajectories: Sequence[Trajectory]) -> tuple[list[Trajectory], list[tuple]]:
         """The trajectories with ground truth and the EKF's measurements on each (:meth:`measurements`),
         computed once for every grid cell."""
-        usable = [t for t in trajectories if t.q_gt is not None and np.isfinite(t.q_gt).all(axis=1).any()]
+        usable = with_ground_truth(trajectories)
         if not usable:
             raise ValueError(f"method '{self.name}': no trajectory with ground truth to tune the EKF on")
         return usable, [self.measurements(t) for t in usable]
@@ -523,7 +528,7 @@ class OrientNetEkfSigmaModelMethod(OrientNetEkfChoiceMethod):
         parent does; the record adds ``sigma_model`` (:meth:`SigmaModel.describe`)."""
         from idol_lightning.calibration.orientnet_sigma import SigmaModel
 
-        usable = [t for t in trajectories if t.q_gt is not None and np.isfinite(t.q_gt).all(axis=1).any()]
+        usable = with_ground_truth(trajectories)
         samples = [(t, *self.predictor.orientnet(t), self.predictor.calibration_for(t)) for t in usable]
         self.sigma_model = SigmaModel.fit(samples, ridge=self.ridge)
         record = super().tune_on(usable)

@@ -39,7 +39,7 @@ import numpy as np
 from scipy.stats import spearmanr
 
 from idol_lightning.data.trajectory import Trajectory
-from idol_lightning.evaluation.orientation_methods import OrientNetEkfMethod, describe_filter
+from idol_lightning.evaluation.orientation_methods import OrientNetEkfMethod, describe_filter, with_ground_truth
 from idol_lightning.evaluation.scorer import aligned_errors
 from idol_lightning.geometry import boxminus, quat_conj, quat_mul, quat_rotate, yaw_of
 from idol_lightning.inference import OrientationPredictor
@@ -171,7 +171,7 @@ def oracle_sigma_ekf(method: OrientNetEkfMethod, trajectories: Sequence[Trajecto
     """
     if method.needs_tuning:
         raise ValueError(f"oracle_sigma_ekf: method '{method.name}' is not tuned yet (tune_on first)")
-    test = _with_truth(trajectories)
+    test = with_ground_truth(trajectories)
     if not test:
         raise ValueError("oracle_sigma_ekf: no trajectory with ground-truth orientation")
 
@@ -186,17 +186,13 @@ def oracle_sigma_ekf(method: OrientNetEkfMethod, trajectories: Sequence[Trajecto
     result = {"method": method.name, "filter": describe_filter(method.gyro_bias), **chosen, "q_scale": method.q_scale,
               "r_scale": method.r_scale, "floor": float(floor), "own_sigma_rmse": method.rmse_with(test, own)[cell],
               "oracle_rmse": method.rmse_with(test, with_oracle)[cell], "oracle_retuned": None}
-    tuned_on = _with_truth(validation)
+    tuned_on = with_ground_truth(validation)
     if tuned_on and method.tuning_cells():
         grid = method.rmse_with(tuned_on, measurements(tuned_on)[1], method.tuning_cells())
         best = min(grid, key=grid.get)
         result["oracle_retuned"] = {"q_scale": best[0], "r_scale": best[1], "validation_rmse": grid[best],
                                     "rmse": method.rmse_with(test, with_oracle, [best])[best]}
     return result
-
-
-def _with_truth(trajectories: Sequence[Trajectory]) -> list[Trajectory]:
-    return [t for t in trajectories if t.q_gt is not None and np.isfinite(t.q_gt).all(axis=1).any()]
 
 
 def write_diagnostics(results: Mapping[str, Mapping[str, Any]], out_dir: Path) -> dict[str, Path]:
