@@ -31,9 +31,9 @@ import numpy as np
 from idol_lightning.baselines.orientation import gyro_integration
 from idol_lightning.calibration.magnetometer import MagCalibration
 from idol_lightning.data.trajectory import Trajectory
-from idol_lightning.geometry import boxminus, quat_conj, quat_mul, to_rotmat
+from idol_lightning.data.idol_layout import STANDARD_GRAVITY
+from idol_lightning.geometry import angle_error, boxminus, quat_conj, quat_mul, to_rotmat
 
-GRAVITY = 9.80665  # m/s²
 AXES = ("tilt", "heading")  # the variances modelled: about a horizontal axis, about the vertical (world frame)
 FEATURES = ("log_sigma2_tilt", "log_sigma2_heading",  # OrientNet's own Σ about the same axes (rad²)
             "field_norm_dev_1s", "field_norm_dev_5s",  # |‖m_cal‖ − 1| (calibrated field: unit norm)
@@ -55,18 +55,13 @@ def _trailing_mean(x: np.ndarray, n: int) -> np.ndarray:
     return (c[k] - c[start]) / (k - start)
 
 
-def _angle(q: np.ndarray) -> np.ndarray:
-    """Rotation angle (rad) of unit quaternions ``q (N, 4)``, scalar first."""
-    return 2.0 * np.arccos(np.clip(np.abs(q[:, 0]), 0.0, 1.0))
-
-
 def _turn_mismatch(q_net: np.ndarray, q_gyro: np.ndarray, lag: int) -> np.ndarray:
     """Angle (rad) between q̂'s relative rotation over the last ``lag`` steps and the gyro's, per step."""
     n = len(q_net)
     past = np.maximum(np.arange(n) - lag, 0)
     d_net = quat_mul(quat_conj(q_net[past]), q_net)
     d_gyro = quat_mul(quat_conj(q_gyro[past]), q_gyro)
-    return _angle(quat_mul(quat_conj(d_gyro), d_net))
+    return np.asarray(angle_error(d_net, d_gyro))
 
 
 def world_covariance(q: np.ndarray, cov: np.ndarray) -> np.ndarray:
@@ -102,7 +97,7 @@ def sigma_features(traj: Trajectory, q_net: np.ndarray, cov_net: np.ndarray, cal
     m = np.asarray(calibration.apply(traj.mag), dtype=np.float64)
     field_dev = np.abs(np.linalg.norm(m, axis=1) - 1.0)
     dip_dev = np.abs(dip_angle(traj, calibration) - dip_ref)
-    acc_dev = np.abs(np.linalg.norm(traj.acc, axis=1) - GRAVITY) / GRAVITY
+    acc_dev = np.abs(np.linalg.norm(traj.acc, axis=1) - STANDARD_GRAVITY) / STANDARD_GRAVITY
     gyro_rate = np.linalg.norm(traj.gyr, axis=1)
     dt = np.diff(traj.t, prepend=traj.t[0])
     q_gyro = gyro_integration(traj.gyr, np.array([1.0, 0.0, 0.0, 0.0]), dt)

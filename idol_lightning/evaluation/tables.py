@@ -696,8 +696,8 @@ def orientation_table(spec: Mapping[str, Any], methods_cfg: Mapping[str, Any], o
     result.update(experiments=experiments, left_out=skipped, failed=failed,
                   notes=[*result["tuning_notes"], *notes])
     if spec.get("cross_building", False) if cross is None else cross:
-        result["cross_building"] = cross_building(experiments, methods_cfg, result["rows"], out_dir, notes,
-                                                  tuned=result["methods"])
+        result["cross_building"] = cross_building(experiments, methods_cfg, result["rows"], out_dir,
+                                                  result["methods"], notes)
     return result
 
 
@@ -848,26 +848,19 @@ def benchmark_columns(experiments: Sequence[tuple[str, Any, Sequence[Trajectory]
 
 
 def cross_building(experiments: Sequence[Experiment], methods_cfg: Mapping[str, Any], table_rows: Mapping[str, Any],
-                   out_dir: Path, notes: Sequence[str] = (),
-                   tuned: Optional[Mapping[str, Sequence]] = None) -> dict[str, Any]:
+                   out_dir: Path, tuned: Mapping[str, Sequence], notes: Sequence[str] = ()) -> dict[str, Any]:
     """Learned methods trained in one column's building, tested in every other building of the same dataset.
 
     ``table_rows``: :func:`benchmark_columns`'s ``rows`` (the diagonal and the reference rows come
     from it). Each off-diagonal pair is a benchmark run in ``out_dir/cross_building/<train>_on_<test>/``.
     ``tuned``: :func:`benchmark_columns`'s ``methods`` (each column's methods, already tuned on its
-    validation trajectories), reused rather than tuned again; a column without them is tuned here.
-    Returns ``{"rows": {row name: {test label: RMSE}}, "columns": [...], "tables": {...}}``.
+    validation trajectories), run as they are rather than tuned again. Returns ``{"rows": {row name: {test label: RMSE}}, "columns": [...], "tables": {...}}``.
     """
-    from idol_lightning.evaluation.orientation_methods import instantiate_methods
-
     learned = {k: v for k, v in methods_cfg.items() if _is_learned(v)}
     columns = [e.label for e in experiments]
     cells: dict[tuple[str, str], dict[str, float]] = {}  # (method, training label) → {test label: RMSE}
     for train in experiments:
-        if tuned and train.label in tuned:
-            methods = [m for m in tuned[train.label] if m.name in learned]
-        else:
-            methods, _ = tune_methods(instantiate_methods(learned, train.checkpoints), train.validation, train.label)
+        methods = [m for m in tuned[train.label] if m.name in learned]
         for test in experiments:
             if test.dataset != train.dataset:
                 continue
