@@ -32,7 +32,7 @@ from idol_lightning.baselines.orientation import gyro_integration
 from idol_lightning.calibration.magnetometer import MagCalibration
 from idol_lightning.data.trajectory import Trajectory
 from idol_lightning.data.idol_layout import STANDARD_GRAVITY
-from idol_lightning.geometry import angle_error, boxminus, quat_conj, quat_mul, to_rotmat
+from idol_lightning.geometry import boxminus, quat_conj, quat_mul, to_rotmat
 
 AXES = ("tilt", "heading")  # the variances modelled: about a horizontal axis, about the vertical (world frame)
 FEATURES = ("log_sigma2_tilt", "log_sigma2_heading",  # OrientNet's own Σ about the same axes (rad²)
@@ -61,7 +61,8 @@ def _turn_mismatch(q_net: np.ndarray, q_gyro: np.ndarray, lag: int) -> np.ndarra
     past = np.maximum(np.arange(n) - lag, 0)
     d_net = quat_mul(quat_conj(q_net[past]), q_net)
     d_gyro = quat_mul(quat_conj(q_gyro[past]), q_gyro)
-    return np.asarray(angle_error(d_net, d_gyro))
+    mismatch = quat_mul(quat_conj(d_gyro), d_net)
+    return 2.0 * np.arccos(np.clip(np.abs(mismatch[:, 0]), 0.0, 1.0))  # the rotation angle, from its scalar part
 
 
 def world_covariance(q: np.ndarray, cov: np.ndarray) -> np.ndarray:
