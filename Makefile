@@ -13,7 +13,7 @@ DATA_CLI := $(PY) -m idol_lightning.cli.data
 # Torch threads for training and evaluation: one is fastest for these small LSTMs on a shared 2-core machine.
 THREADS ?= 1
 
-.PHONY: install train test test-all data validate realism sweep bench table1-runs table1 table1-cross-device ablation-magnetometer ablation-tbptt broad broad-finetune broad-augmented position position-inputs table2 table3 table4 ablation-curriculum reproduce reproduce-tables report clean help
+.PHONY: install train test test-all data validate realism sweep bench table1-runs table1 table1-cross-device ablation-magnetometer ablation-tbptt ablation-ensemble broad broad-finetune broad-augmented position position-inputs table2 table3 table4 ablation-curriculum reproduce reproduce-tables report clean help
 
 help:  ## list the targets
 	@grep -E '^[a-z0-9_-]+:.*##' $(MAKEFILE_LIST) | sed 's/:.*##/\t/'
@@ -82,6 +82,7 @@ $(foreach b,b1 b2 b3,$(eval $(call cell_rule,$(T1)/orientnet/$(b),+experiment=ta
 $(foreach b,b1 b2 b3,$(eval $(call cell_rule,$(T1)/brossard/$(b),+experiment=table1_brossard building=$(b) $(T1_ARGS_$(PRESET)))))
 $(eval $(call cell_rule,$(T1)/orientnet_magnetometer_off/b1,+experiment=ablation_magnetometer_off building=b1 $(T1_ARGS_$(PRESET))))
 $(eval $(call cell_rule,$(T1)/orientnet_tbptt/b1,+experiment=table1_orientnet_tbptt building=b1 $(T1_ARGS_$(PRESET))))
+$(foreach b,b1 b2 b3,$(eval $(call cell_rule,$(T1)/orientnet_seed1/$(b),+experiment=table1_orientnet building=$(b) seed=1 $(T1_ARGS_$(PRESET)))))
 # Position models: the folder of their runs (outputs/position/PRESET/MODEL/<building>) and their experiment.
 MODEL ?= idol
 POSITION_MODELS := idol ionet ronin_lstm ronin_tcn ronin_resnet tlio
@@ -111,6 +112,7 @@ TABLE4_CELLS := cell/$(T1)/orientnet/b1 $(foreach m,ronin_lstm ronin_tcn ronin_r
 CURRICULUM_CELLS := cell/$(POS)/idol/b1 cell/$(POS)/idol_fixed_length/b1
 MAGNETOMETER_CELLS := cell/$(T1)/orientnet/b1 cell/$(T1)/orientnet_magnetometer_off/b1
 TBPTT_CELLS := cell/$(T1)/orientnet/b1 cell/$(T1)/orientnet_tbptt/b1
+ENSEMBLE_CELLS := $(ORIENTNET_CELLS) $(foreach b,b1 b2 b3,cell/$(T1)/orientnet_seed1/$(b))
 
 table1-runs: $(T1_CELLS)  # OrientNet and Brossard per building (BUILDINGS), each trained where it has not completed
 
@@ -128,6 +130,9 @@ ablation-magnetometer: $(MAGNETOMETER_CELLS)  ## OrientNet with and without the 
 ablation-tbptt: $(TBPTT_CELLS)  ## OrientNet trained with its LSTM state carried across windows (truncated BPTT) against Table 1's independent windows, building 1; then each run's memory diagnostic
 	$(TABLES_CLI) --spec conf/tables/ablation_tbptt.yaml --orientnet-runs $(T1)/orientnet --out $(T1)/ablation_tbptt
 	$(EVAL) table1 --orientnet-runs $(T1)/orientnet_tbptt --methods orientnet --out $(T1)/ablation_tbptt/diagnostics_tbptt --no-wandb
+
+ablation-ensemble: $(ENSEMBLE_CELLS)  ## a deep ensemble of two OrientNets (Table 1's and the same trained with seed=1) against one, alone and through Table 1's EKF choice, every building
+	$(TABLES_CLI) --spec conf/tables/ablation_ensemble.yaml --orientnet-runs $(T1)/orientnet --out $(T1)/ablation_ensemble
 
 broad: install  ## the Table-1 comparison on real BROAD recordings (outputs/broad; trials in $$BROAD_ROOT or data/broad, docs/data.md)
 	OMP_NUM_THREADS=$(THREADS) IDOL_TORCH_THREADS=$(THREADS) WANDB_MODE=offline $(PY) train.py +experiment=orientnet_broad hydra.run.dir=outputs/broad/orientnet $(ARGS)

@@ -368,3 +368,31 @@ def test_tuning_set_keeps_the_first_trajectories_up_to_the_minutes_given():
     assert [t.name for t in tuning_set(trajs, 25)] == [0, 1, 2]  # the one that crosses the limit is kept
     assert tuning_set(trajs, 0) == []
     assert load_spec(TABLE1_SPEC)["tuning_minutes"] == 20
+
+
+@pytest.mark.slow  # 49 s beside two trainings: trains two more runs, then the EKF choice grid per building
+def test_the_ensemble_ablation_takes_its_second_networks_from_orientnet_seed1(sweeps, tiny_root, tmp_path):
+    """conf/tables/ablation_ensemble.yaml as typed: the ensemble rows of each building pair its
+    OrientNet run with the run of the same building under ``orientnet_seed1/`` beside it (``seed=1``,
+    as make ablation-ensemble trains it); the ensemble differs from either network alone."""
+    _multirun(["+experiment=table1_orientnet", "seed=1", f"data.root={tiny_root}", "building=b1,b3",
+               "subjects=unknown", "trainer.max_epochs=1", "data.batch_size=8", "logger=csv",
+               "~callbacks.progress_bar", "~callbacks.model_summary", "model.hidden_size=8", "model.head_width=8",
+               f"hydra.sweep.dir={sweeps / 'orientnet_seed1'}"], sweeps)
+    try:
+        proc = subprocess.run([str(Path(sys.executable).parent / "idol-eval"), "table", "--spec",
+                               "conf/tables/ablation_ensemble.yaml", "--orientnet-runs", str(sweeps / "orientnet"),
+                               "--methods", "orientnet,orientnet_ensemble,orientnet_ekf_chosen_ensemble",
+                               "--out", str(tmp_path / "ensemble"), "--no-wandb"], cwd=REPO, capture_output=True,
+                              text=True, timeout=900, env={**os.environ, "WANDB_MODE": "disabled"})
+        assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+        rows = _read_csv(tmp_path / "ensemble" / "ablation_ensemble.csv")
+        assert list(rows) == ["orientnet", "orientnet_ensemble", "orientnet_ekf_chosen_ensemble"]
+        for building in BUILDINGS:
+            values = [float(rows[m][building]) for m in rows]
+            assert all(math.isfinite(v) for v in values), (building, values)
+            assert values[1] != values[0], building  # two networks, not one counted twice
+            tuning = json.loads((tmp_path / "ensemble" / building / "tuning.json").read_text())
+            assert "variant" in tuning["orientnet_ekf_chosen_ensemble"], building
+    finally:
+        shutil.rmtree(sweeps / "orientnet_seed1")  # the module's other tests see the sweeps as before

@@ -125,6 +125,21 @@ orientnet_ekf_sigma_model:
   _target_: idol_lightning.evaluation.orientation_methods.OrientNetEkfSigmaModelMethod
   ridge: 1.0e-3          # L2 penalty on the standardised features' weights
   opt_in: true
+# Beyond the paper: a deep ensemble of OrientNets, the column's network and the run of the same building
+# under each folder of ensemble_runs beside the table's OrientNet runs (the same experiment with another
+# seed, e.g. outputs/table1/paper/orientnet_seed1 beside outputs/table1/paper/orientnet). The measurement
+# is the networks' mean orientation with Σ = their own Σ averaged plus their disagreement
+# (EnsembleMeasurements). Opt-in: it needs the further trainings (make table1-ensemble).
+orientnet_ensemble:
+  <<: *orientnet
+  _target_: idol_lightning.evaluation.orientation_methods.OrientNetEnsembleMethod
+  ensemble_runs: [orientnet_seed1]
+  opt_in: true
+orientnet_ekf_chosen_ensemble:   # Table 1's EKF choice (the same variants and grid) on the ensemble's measurement
+  <<: *orientnet_ekf_chosen
+  _target_: idol_lightning.evaluation.orientation_methods.OrientNetEkfEnsembleMethod
+  ensemble_runs: [orientnet_seed1]
+  opt_in: true
 # Rows with runs of their own (beyond the paper): OrientNet trained otherwise, its checkpoint the run
 # of the column's building under the folder `runs` beside the table's OrientNet runs (e.g.
 # outputs/table1/mini/orientnet_magnetometer_off beside outputs/table1/mini/orientnet). Table 1

@@ -47,7 +47,7 @@ from idol_lightning.baselines.orientation import MuseParams, gyro_integration, m
 from idol_lightning.baselines.orientation.brossard import brossard
 from idol_lightning.calibration.magnetometer import MagCalibration, calibration_samples, fit_ellipsoid
 from idol_lightning.data.trajectory import Trajectory
-from idol_lightning.evaluation.runs import OPT_IN
+from idol_lightning.evaluation.runs import ENSEMBLE_RUNS, OPT_IN
 from idol_lightning.evaluation.scorer import aligned_errors
 from idol_lightning.filters import GyroBiasEKF
 from idol_lightning.methods.base import Method, MethodOutput
@@ -254,8 +254,12 @@ class OrientNetMethod(OrientationMethod):
         return orientnet_predictor(self.checkpoint)
 
     def estimate(self, traj: Trajectory) -> MethodOutput:
-        q, cov = self.predictor.orientnet(traj)
+        q, cov = self.measurements(traj)
         return MethodOutput(q=q, cov=cov)
+
+    def measurements(self, traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
+        """OrientNet's ``q (N, 4)`` device → world and ``Σ (N, 3, 3)`` rad² for ``traj`` (what the EKFs are fed)."""
+        return self.predictor.orientnet(traj)
 
 
 class OrientNetEkfMethod(OrientNetMethod):
@@ -338,10 +342,6 @@ class OrientNetEkfMethod(OrientNetMethod):
                              f"fit split's validation trajectories first)")
         ((q, P),) = self._fuse(traj, *self.measurements(traj), self.gyro_bias, [(self.q_scale, self.r_scale)])
         return MethodOutput(q=q, cov=self.cov_scale * P)
-
-    def measurements(self, traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
-        """What the EKF is fed for ``traj``: OrientNet's ``q (N, 4)`` device → world and ``Σ (N, 3, 3)`` rad²."""
-        return self.predictor.orientnet(traj)
 
     # -------------------------------------------------------------- the search, shared by subclasses
 
@@ -536,6 +536,68 @@ class OrientNetEkfSigmaModelMethod(OrientNetEkfChoiceMethod):
         return record
 
 
+def ensemble_moments(q: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One orientation and covariance per step from ``K`` OrientNet outputs: ``q (K, N, 4)`` device →
+    world, ``Σ (K, N, 3, 3)`` rad² in each member's local tangent space (``q_true = q_k ⊞ δ``).
+
+    Returns the chordal L2 mean ``q̄ (N, 4)`` (scipy's ``Rotation.mean``) and the moment-matched covariance
+    of the members' mixture in ``q̄``'s tangent space, ``Σ̄ = (1/K) Σ_k (A_k Σ_k A_kᵀ + d_k d_kᵀ)`` with
+    ``d_k = q_k ⊟ q̄`` and ``A_k`` the rotation matrix of ``q̄⁻¹ ⊗ q_k`` (which carries member ``k``'s
+    tangent space into ``q̄``'s): the members' own uncertainty plus their disagreement.
+    """
+    from scipy.spatial.transform import Rotation
+
+    from idol_lightning.geometry import boxminus, quat_conj, quat_mul, to_rotmat
+
+    q, cov = np.asarray(q, dtype=np.float64), np.asarray(cov, dtype=np.float64)
+    if q.ndim != 3 or q.shape[-1] != 4 or cov.shape != (*q.shape[:2], 3, 3):
+        raise ValueError(f"ensemble_moments: expected q (K, N, 4) and Σ (K, N, 3, 3), got {q.shape} and {cov.shape}")
+    members = Rotation.from_quat(np.moveaxis(q, 0, 1), scalar_first=True)  # (N, K)
+    mean = members.mean(axis=1).as_quat(scalar_first=True)  # (N, 4)
+    d = boxminus(q, np.broadcast_to(mean, q.shape))  # (K, N, 3)
+    A = to_rotmat(quat_mul(quat_conj(np.broadcast_to(mean, q.shape)), q))  # (K, N, 3, 3)
+    spread = d[..., :, None] * d[..., None, :]
+    return mean, np.mean(A @ cov @ np.swapaxes(A, -1, -2) + spread, axis=0)
+
+
+class EnsembleMeasurements:
+    """Mixin for the OrientNet methods (beyond the paper): the measurement is a deep ensemble's,
+    :func:`ensemble_moments` of OrientNet run from ``checkpoint`` and every checkpoint of ``members``
+    (networks trained the same way from other seeds): the mean orientation, and Σ = the networks' own
+    plus their disagreement, which is large where the networks learned the field differently."""
+
+    def __init__(self, checkpoint: str, *args: Any, members: Sequence[str] = (), **kwargs: Any) -> None:
+        self.members = [str(m) for m in members]
+        if not self.members:
+            raise ValueError(f"{type(self).__name__}: members is empty; give the checkpoints of the other networks "
+                             f"(ensemble_runs in the methods config)")
+        super().__init__(checkpoint, *args, **kwargs)
+
+    @property
+    def predictors(self) -> list:
+        """The loaded checkpoints (``OrientationPredictor``): ``checkpoint`` first, then ``members``."""
+        return [orientnet_predictor(c) for c in (self.checkpoint, *self.members)]
+
+    def measurements(self, traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
+        """The ensemble's ``q̄ (N, 4)`` device → world and ``Σ̄ (N, 3, 3)`` rad² for ``traj``."""
+        outputs = [p.orientnet(traj) for p in self.predictors]
+        return ensemble_moments(np.stack([q for q, _ in outputs]), np.stack([c for _, c in outputs]))
+
+
+class OrientNetEnsembleMethod(EnsembleMeasurements, OrientNetMethod):
+    """OrientNet as a deep ensemble (:class:`EnsembleMeasurements`): the mean of the networks and its Σ̄."""
+
+    name = "orientnet_ensemble"
+
+
+class OrientNetEkfEnsembleMethod(EnsembleMeasurements, OrientNetEkfChoiceMethod):
+    """:class:`OrientNetEkfChoiceMethod` fed the ensemble's mean and Σ̄ (:class:`EnsembleMeasurements`)
+    in place of one network's outputs: the same variants and grid, chosen on the same validation
+    trajectories."""
+
+    name = "orientnet_ekf_chosen_ensemble"
+
+
 class BrossardMethod(OrientationMethod):
     """Brossard et al. 2020: the learned gyro denoiser (``GyroDenoisingModule`` checkpoint), integrated
     open loop (:func:`~idol_lightning.baselines.orientation.brossard.brossard`) from the true initial
@@ -594,12 +656,21 @@ def instantiate_methods(cfg: Mapping[str, Any], checkpoints: Checkpoints = None)
 
     A node with ``runs: NAME`` (an ablation row: OrientNet trained otherwise, e.g. without the
     magnetometer) takes its checkpoint from ``checkpoints["<kind>@NAME"]`` instead of ``<kind>``.
+    A node with ``ensemble_runs: [NAME, ...]`` (an ensemble row, :class:`EnsembleMeasurements`) gets
+    ``members`` from ``checkpoints["orientnet@NAME"]`` for each NAME, and is skipped without them.
     """
     available = checkpoint_map(checkpoints)
     methods: list[OrientationMethod] = []
     for key, node in cfg.items():
-        runs = node.get("runs")
-        node = {k: v for k, v in node.items() if k not in ("runs", OPT_IN)}
+        runs, ensemble = node.get("runs"), [str(n) for n in node.get(ENSEMBLE_RUNS) or []]
+        node = {k: v for k, v in node.items() if k not in ("runs", OPT_IN, ENSEMBLE_RUNS)}
+        if ensemble:
+            missing = [f"{ORIENTNET}{RUNS_SEPARATOR}{n}" for n in ensemble
+                       if f"{ORIENTNET}{RUNS_SEPARATOR}{n}" not in available]
+            if missing:
+                log.info("methods.%s skipped: no %s checkpoint given", key, ", ".join(missing))
+                continue
+            node["members"] = [available[f"{ORIENTNET}{RUNS_SEPARATOR}{n}"] for n in ensemble]
         if "_target_" not in node:
             raise ValueError(f"methods.{key}: no _target_ (expected a class from {__name__})")
         cls = hydra.utils.get_class(node["_target_"])

@@ -102,6 +102,7 @@ from idol_lightning.evaluation.runner import run_methods, tune_methods
 from idol_lightning.evaluation.runs import (
     BROAD_LABEL,
     BROSSARD,
+    ENSEMBLE_RUNS,
     OPT_IN,
     ORIENTNET,
     POSITION,
@@ -619,7 +620,8 @@ def _notes(experiments: Sequence[Experiment], skipped_runs: Sequence[str]) -> li
 def method_runs(experiments: Sequence[Experiment], methods_cfg: Mapping[str, Any], first_runs: Path,
                 which: str) -> list[str]:
     """Give each column the checkpoints of the methods with runs of their own (``runs: NAME`` in
-    their config: an ablation trained otherwise, e.g. without the magnetometer): the run of the
+    their config: an ablation trained otherwise, e.g. without the magnetometer; ``ensemble_runs:
+    [NAME, ...]``: an ensemble's further networks): the run of the
     column's label under the folder ``NAME`` beside ``first_runs`` (the table's first runs folder,
     e.g. ``outputs/table1/mini/orientnet_magnetometer_off`` beside ``outputs/table1/mini/orientnet``),
     as ``checkpoints["<kind>@NAME"]``. Returns ``"<column>/<method>: why"`` for each column such a
@@ -631,6 +633,8 @@ def method_runs(experiments: Sequence[Experiment], methods_cfg: Mapping[str, Any
     for method, node in methods_cfg.items():
         if "runs" in node:
             users.setdefault((str(node["runs"]), _needed_run(node) or ORIENTNET), []).append(method)
+        for runs_name in node.get(ENSEMBLE_RUNS) or []:  # an ensemble's further members
+            users.setdefault((str(runs_name), ORIENTNET), []).append(method)
     for (runs_name, kind), methods in sorted(users.items()):
         folder = Path(first_runs).parent / runs_name
         by_label: dict[str, TrainedRun] = {}
