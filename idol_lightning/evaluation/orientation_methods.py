@@ -47,7 +47,7 @@ from idol_lightning.baselines.orientation import MuseParams, gyro_integration, m
 from idol_lightning.baselines.orientation.brossard import brossard
 from idol_lightning.calibration.magnetometer import MagCalibration, calibration_samples, fit_ellipsoid
 from idol_lightning.data.trajectory import Trajectory
-from idol_lightning.evaluation.runs import ENSEMBLE_RUNS, OPT_IN
+from idol_lightning.evaluation.runs import OPT_IN
 from idol_lightning.evaluation.scorer import aligned_errors
 from idol_lightning.filters import GyroBiasEKF
 from idol_lightning.methods.base import Method, MethodOutput
@@ -61,6 +61,9 @@ BROSSARD = "brossard"  # checkpoint kind of the Brossard et al. gyro-denoising n
 POSITION = "position"  # checkpoint kind of a position network (IDOL's PositionModule)
 CALIBRATION_POLICIES = ("auto", "checkpoint", "none")
 RUNS_SEPARATOR = "@"  # checkpoint key of a method's own runs: <kind>@<runs> (instantiate_methods)
+# A methods-config key: ``ensemble_runs: [NAME, ...]`` gives an ensemble row (EnsembleMeasurements) the OrientNet
+# runs of its column under the folders NAME beside the table's OrientNet runs as its further members.
+ENSEMBLE_RUNS = "ensemble_runs"
 # Grid cells per batched bias-state EKF call in a tuning search: on a 22 600-step trajectory one call
 # of 64 copies took 6.7 s against 3.6 s for one (numpy's per-call overhead dominates).
 GRID_BATCH = 64

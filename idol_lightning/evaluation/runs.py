@@ -23,9 +23,6 @@ log = logging.getLogger(__name__)
 
 # A methods-config key: ``opt_in: true`` leaves the method out of a table's ``methods: all`` (name it to run it).
 OPT_IN = "opt_in"
-# A methods-config key: ``ensemble_runs: [NAME, ...]`` gives an ensemble row the OrientNet runs of the folders NAME
-# beside the table's OrientNet runs as its further members (orientation_methods.EnsembleMeasurements).
-ENSEMBLE_RUNS = "ensemble_runs"
 
 # Checkpoint kinds, as in evaluation.orientation_methods.
 ORIENTNET, BROSSARD, POSITION = "orientnet", "brossard", "position"

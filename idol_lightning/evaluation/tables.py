@@ -102,7 +102,6 @@ from idol_lightning.evaluation.runner import run_methods, tune_methods
 from idol_lightning.evaluation.runs import (
     BROAD_LABEL,
     BROSSARD,
-    ENSEMBLE_RUNS,
     OPT_IN,
     ORIENTNET,
     POSITION,
@@ -626,7 +625,7 @@ def method_runs(experiments: Sequence[Experiment], methods_cfg: Mapping[str, Any
     e.g. ``outputs/table1/mini/orientnet_magnetometer_off`` beside ``outputs/table1/mini/orientnet``),
     as ``checkpoints["<kind>@NAME"]``. Returns ``"<column>/<method>: why"`` for each column such a
     method has no run in. A run found must test on its column's data."""
-    from idol_lightning.evaluation.orientation_methods import RUNS_SEPARATOR
+    from idol_lightning.evaluation.orientation_methods import ENSEMBLE_RUNS, RUNS_SEPARATOR
 
     failed = []
     users: dict[tuple[str, str], list[str]] = {}
