@@ -130,3 +130,19 @@ def test_a_failed_cell_stops_its_tables_but_not_the_others(project, tmp_path):
     for made in ("outputs/table1/tiny/table1.csv", "outputs/position/tiny/table3/table3.csv",
                  "outputs/position/tiny/table4/table4.csv"):
         assert (project / made).exists(), made
+
+
+def test_the_ensemble_ablation_trains_a_second_seed_of_every_building_then_its_table(project, tmp_path):
+    """``make ablation-ensemble``: Table 1's OrientNet cells and the same with ``seed=1`` under
+    ``orientnet_seed1/`` (each once), then the ensemble table, reading the Table-1 runs beside them."""
+    log = tmp_path / "calls.log"
+    proc = _make(project, log, "-j2", "ablation-ensemble")
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    calls = _calls(log)
+    t1 = "outputs/table1/tiny"
+    assert sorted(_trained_folders(calls)) == sorted(f"{t1}/{kind}/b{b}" for kind in ("orientnet", "orientnet_seed1")
+                                                     for b in (1, 2, 3))
+    assert all(" seed=1 " in c for c in calls if f"hydra.run.dir={t1}/orientnet_seed1/" in c)
+    (table,) = [c for c in calls if not c.startswith("train.py")]
+    assert "conf/tables/ablation_ensemble.yaml" in table and f"--orientnet-runs {t1}/orientnet " in table
+    assert calls[-1] == table  # after every cell
