@@ -367,7 +367,7 @@ def test_tuning_set_keeps_the_first_trajectories_up_to_the_minutes_given():
     assert [t.name for t in tuning_set(trajs, 20)] == [0, 1]
     assert [t.name for t in tuning_set(trajs, 25)] == [0, 1, 2]  # the one that crosses the limit is kept
     assert tuning_set(trajs, 0) == []
-    assert load_spec(TABLE1_SPEC)["tuning_minutes"] == 20
+    assert load_spec(TABLE1_SPEC)["tuning_minutes"] is None  # every validation trajectory
 
 
 @pytest.mark.slow  # 49 s beside two trainings: trains two more runs, then the EKF choice grid per building

@@ -15,9 +15,10 @@ columns: runs
 methods: all
 methods_config: methods/orientation.yaml   # under conf/; --methods-config FILE for another
 metrics: [orient_rmse]   # each column's RMSE over its steps (rad)
-# The EKF variants are tuned on the first held-out training trajectories holding 20 min (mini: all of its
-# one 4-min trajectory per building; paper scale: 1.2 h per building, whose 288-cell search would take ~15 min).
-tuning_minutes: 20
+# The EKF variants are tuned on every held-out training trajectory (null; N: the first ones holding N min).
+# mini: one 4-min trajectory per building; paper scale: 7 (1.2 h) in building 1, 2 in buildings 2 and 3. A
+# 20-min cap (2 of building 1's 7) chose a worse filter there (README, "Table 1 at paper scale").
+tuning_minutes: null
 checkpoint: best         # each run's best validation epoch (its newest checkpoints/epoch_*.ckpt), or last
 pooled: true             # then the columns over every step of every column: all, mean, median, ≤kσ
 heading_aligned:         # also <name>_heading_aligned.md / .csv: every method aligned by heading
