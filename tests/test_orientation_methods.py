@@ -291,8 +291,9 @@ def test_methods_config_composes_and_instantiates(checkpoint, caplog):
                  for runs in ("magnetometer_off", "tbptt", "finetuned", "augmented")}  # rows with runs of their own
     assert set(cfg) == {"api", "gyro", "madgwick", "mahony", "vqf", "muse", "brossard", "orientnet",
                         "orientnet_ekf", "orientnet_ekf_chosen", "orientnet_ekf_tuned", "orientnet_ekf_bias",
-                        "orientnet_ekf_sigma_model", *ablations}
+                        "orientnet_ekf_sigma_model", "orientnet_ensemble", "orientnet_ekf_chosen_ensemble", *ablations}
     assert all("runs" in cfg[m] for m in ablations)
+    assert all(cfg[m].ensemble_runs == ["orientnet_seed1"] for m in ("orientnet_ensemble", "orientnet_ekf_chosen_ensemble"))
     for node in cfg.values():
         hydra.utils.get_class(node._target_)
     with caplog.at_level("INFO", logger=om.__name__):
@@ -315,6 +316,7 @@ def test_methods_config_composes_and_instantiates(checkpoint, caplog):
     both = om.instantiate_methods(cfg, {"orientnet": checkpoint, "brossard": "b.ckpt"})
     assert [m.name for m in both][-7:] == ["brossard", "orientnet", "orientnet_ekf", "orientnet_ekf_chosen",
                                            "orientnet_ekf_tuned", "orientnet_ekf_bias", "orientnet_ekf_sigma_model"]
+    assert "methods.orientnet_ensemble skipped: no orientnet@orientnet_seed1 checkpoint" in caplog.text
     assert learned["orientnet_ekf_bias"].gyro_bias == {"bias_walk": 1e-10, "bias_sigma": 0.02, "gate": 16.27}
     assert learned["orientnet_ekf_tuned"].needs_tuning and not learned["orientnet_ekf"].needs_tuning
     with pytest.raises(ValueError, match="unknown checkpoint kinds"):
