@@ -281,7 +281,7 @@ def bench_position_baselines(traj: Trajectory, seconds: float) -> list[Row]:
     whole-trajectory inference, ``trajectory_positions``), one thread, in ms per 1 s of data; and
     TLIO's stochastic-cloning EKF per IMU sample (its network's displacements every 10 samples)."""
     from idol_lightning.filters.tlio_ekf import TlioFilter
-    from idol_lightning.methods.tlio import tlio_trajectory
+    from idol_lightning.methods.position.tlio import tlio_trajectory
 
     torch.set_num_threads(1)
     torch.manual_seed(0)

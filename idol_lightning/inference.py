@@ -31,6 +31,7 @@ from typing import Optional, Sequence
 import numpy as np
 import torch
 
+from idol_lightning.calibration.checkpoint import DATAMODULE_STATE_KEY, calibration_for, checkpoint_calibrations  # noqa: F401
 from idol_lightning.calibration.magnetometer import MagCalibration
 from idol_lightning.calibration.per_recording import RecordingCalibrator
 from idol_lightning.data.features import orientation_inputs, world_frame_inputs
@@ -43,7 +44,6 @@ from idol_lightning.modules.orientation_module import OrientationModule
 from idol_lightning.modules.position_base import PositionTaskModule, load_position_module
 from idol_lightning.onnx_inference import BACKENDS, OnnxOrientNet, OnnxRelativePositions, check_backend
 
-DATAMODULE_STATE_KEY = "OrientationDataModule"
 JOINT_DATAMODULE_STATE_KEY = "JointDataModule"  # a joint checkpoint's calibrations (JointDataModule's state)
 TIME_CHUNK = 2048  # steps per OrientNet call (bounds the LSTM's workspace for long recordings)
 
@@ -66,26 +66,16 @@ class OrientationPredictor:
     def from_checkpoint(cls, path: str | Path, map_location: str = "cpu") -> "OrientationPredictor":
         checkpoint = torch.load(path, map_location=map_location, weights_only=False)
         module = OrientationModule.load_from_checkpoint(path, map_location=map_location)
-        datamodule_state = checkpoint.get(DATAMODULE_STATE_KEY, {})
-        if "recording" in datamodule_state:  # trained with data.calibration=recording
-            return cls(module, {}, RecordingCalibrator.from_dict(datamodule_state["recording"]))
-        state = datamodule_state.get("calibrations", {})
-        if not state:
-            raise ValueError(f"{path}: checkpoint has no magnetometer calibration (was it written by train.py?)")
-        return cls(module, {k: MagCalibration.from_dict(v) for k, v in state.items()})
+        try:
+            calibrations, recording = checkpoint_calibrations(checkpoint)
+        except ValueError as err:
+            raise ValueError(f"{path}: {err}") from err
+        return cls(module, calibrations, recording)
 
     def calibration_for(self, traj: Trajectory) -> MagCalibration:
-        """``traj``'s calibration: its own (per-recording mode; a stream's first chunk must hold the
-        seconds that determine it, else pass ``calibration=``), else its building's (a model's only one
-        when it has one)."""
-        if self.recording is not None:
-            return self.recording(traj)
-        key = f"{traj.meta.dataset}/building{traj.meta.building}"
-        if key in self.calibrations:
-            return self.calibrations[key]
-        if len(self.calibrations) == 1:  # e.g. a model trained in one building applied in another
-            return next(iter(self.calibrations.values()))
-        raise KeyError(f"{traj.meta.source}: no calibration for {key}; have {sorted(self.calibrations)}")
+        """``traj``'s calibration (:func:`~idol_lightning.calibration.checkpoint.calibration_for`): its own
+        in per-recording mode, else its building's (a model's only one when it has one)."""
+        return calibration_for(traj, self.calibrations, self.recording)
 
     def inputs(self, traj: Trajectory, calibration: Optional[MagCalibration] = None) -> np.ndarray:
         """OrientNet's input ``(N, 9)`` float32 for ``traj`` (non-finite values set to 0)."""

@@ -14,7 +14,7 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 from idol_lightning.callbacks.run_config import CHECKPOINT_KEY, RunConfigInCheckpoint, restorable_groups
 from idol_lightning.config_schema import RUN_KEYS, ConfigError, validate_config
 from idol_lightning.evaluation.report import evaluate_predictions, reference_summary, run_references
-from idol_lightning.evaluation.runs import ORIENTNET
+from idol_lightning.runs import ORIENTNET
 from idol_lightning.utils.instantiate import instantiate_collection
 from idol_lightning.utils.run_metadata import write_run_metadata
 

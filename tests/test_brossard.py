@@ -12,8 +12,8 @@ import torch
 from hydra import compose, initialize_config_dir
 from torch.utils.data import DataLoader, Dataset
 
-from idol_lightning.baselines.orientation.brossard import brossard
-from idol_lightning.baselines.orientation.gyro import gyro_integration
+from idol_lightning.methods.orientation.brossard import brossard
+from idol_lightning.filters.gyro import gyro_integration
 from idol_lightning.callbacks.prediction_writer import PredictionWriter
 from idol_lightning.data.idol_layout import STANDARD_GRAVITY
 from idol_lightning.evaluation.predictions import read_prediction

@@ -16,9 +16,9 @@ from hydra import compose, initialize_config_dir
 from idol_lightning import geometry as G
 from idol_lightning.calibration.magnetometer import fit_ellipsoid
 from idol_lightning.data.trajectory import Trajectory
-from idol_lightning.evaluation import orientation_methods as om
+from idol_lightning.methods import orientation as om
 from idol_lightning.evaluation.runner import tune_methods
-from idol_lightning.evaluation.scorer import aligned_errors
+from idol_lightning.metrics.alignment import aligned_errors
 from idol_lightning.filters import GyroBiasEKF
 from test_orientation_methods import CONFIG_DIR, GYRO_BIAS, save_checkpoint, synthetic_trajectory
 

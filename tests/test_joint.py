@@ -12,10 +12,10 @@ import torch
 
 from idol_lightning.callbacks import PredictionWriter
 from idol_lightning.data.joint_datamodule import JointDataModule
-from idol_lightning.methods.joint import JointMethod
+from idol_lightning.methods.position.joint import JointMethod
 from idol_lightning.methods.position import LearnedPositionMethod
 from idol_lightning.modules.joint_module import JointModule
-from idol_lightning.orientation_sources import LearnedOrientation
+from idol_lightning.methods.orientation.sources import LearnedOrientation
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
@@ -26,7 +26,7 @@ SMALL_POSITION_NET = {"hidden_size": 8, "num_layers": 1, "fc_sizes": [8, 8], "dr
 
 def _best(run: Path) -> Path:
     """The checkpoint a table would read: the best epoch, or last.ckpt for position runs (they keep the final epoch)."""
-    from idol_lightning.evaluation.runs import best_checkpoint
+    from idol_lightning.runs import best_checkpoint
 
     return best_checkpoint(run)
 
@@ -139,7 +139,7 @@ def test_learned_orientation_is_computed_once_per_process_for_the_same_inputs(ru
     and a retrained checkpoint (new mtime) is computed again."""
     import os
 
-    from idol_lightning import orientation_sources
+    from idol_lightning.methods.orientation import sources as orientation_sources
     from idol_lightning.data.idol_reader import read_idol_root
 
     traj = read_idol_root(tiny_root)[0]

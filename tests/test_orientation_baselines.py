@@ -6,7 +6,7 @@ from conftest import BROAD_ROOT
 import pytest
 
 from idol_lightning import geometry as G
-from idol_lightning.baselines.orientation import (
+from idol_lightning.filters import (
     MuseParams, gyro_integration, madgwick, mahony, muse, static_mask, triad, vqf_filter)
 
 RATE = 100.0

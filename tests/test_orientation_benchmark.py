@@ -10,10 +10,10 @@ from omegaconf import OmegaConf
 
 from idol_lightning import geometry as G
 from idol_lightning.calibration.magnetometer import fit_ellipsoid
-from idol_lightning.evaluation import orientation_methods as om
+from idol_lightning.methods import orientation as om
 from idol_lightning.evaluation import prediction_path, read_prediction
 from idol_lightning.evaluation.figures import cdf_figure, error_over_time_figure, sigma_figure
-from idol_lightning.evaluation.scorer import aligned_errors
+from idol_lightning.metrics.alignment import aligned_errors
 from idol_lightning.evaluation.tables import benchmark_columns, run_orientation_benchmark
 from test_orientation_methods import all_methods, methods_config, save_checkpoint, synthetic_trajectory
 

@@ -12,12 +12,12 @@ import torch
 from hydra import compose, initialize_config_dir
 
 from idol_lightning import geometry as G
-from idol_lightning.evaluation.scorer import aligned_errors
+from idol_lightning.metrics.alignment import aligned_errors
 from idol_lightning.filters import GyroBiasEKF
-from idol_lightning.baselines.orientation import gyro_integration
+from idol_lightning.filters import gyro_integration
 from idol_lightning.calibration.magnetometer import MagCalibration, fit_ellipsoid
 from idol_lightning.data.trajectory import Trajectory, TrajectoryMeta
-from idol_lightning.evaluation import orientation_methods as om
+from idol_lightning.methods import orientation as om
 from idol_lightning.inference import OrientationPredictor
 from idol_lightning.models.gyro_denoiser import GyroDenoiser
 from idol_lightning.models.orientnet import OrientNet
@@ -296,7 +296,7 @@ def test_methods_config_composes_and_instantiates(checkpoint, caplog):
     assert all(cfg[m].ensemble_runs == ["orientnet_seed1"] for m in ("orientnet_ensemble", "orientnet_ekf_chosen_ensemble"))
     for node in cfg.values():
         hydra.utils.get_class(node._target_)
-    with caplog.at_level("INFO", logger=om.__name__):
+    with caplog.at_level("INFO", logger="idol_lightning.methods.registry"):
         methods = om.instantiate_methods(cfg)
     assert [m.name for m in methods] == ["api", "gyro", "madgwick", "mahony", "vqf", "muse"]
     assert "methods.orientnet skipped: no orientnet checkpoint" in caplog.text

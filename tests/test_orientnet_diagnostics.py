@@ -7,9 +7,9 @@ import torch
 
 from idol_lightning import geometry as G
 from idol_lightning.calibration.magnetometer import fit_ellipsoid
-from idol_lightning.evaluation import orientation_methods as om
+from idol_lightning.methods import orientation as om
 from idol_lightning.evaluation import orientnet_diagnostics as D
-from idol_lightning.evaluation.scorer import aligned_errors
+from idol_lightning.metrics.alignment import aligned_errors
 from idol_lightning.inference import OrientationPredictor
 from test_orientation_methods import checkpoint, synthetic_trajectory, traj  # noqa: F401 (fixtures)
 

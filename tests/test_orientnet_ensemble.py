@@ -1,5 +1,5 @@
 """A deep ensemble of OrientNets as the EKF's measurement (``EnsembleMeasurements`` in
-``evaluation/orientation_methods.py``): the moments of the members' mixture, and the EKF fed them,
+``methods/orientation/``): the moments of the members' mixture, and the EKF fed them,
 on synthetic 'networks' whose errors are known: each is wrong in heading on a stretch where the
 other is right, and neither one's own Σ says so."""
 from __future__ import annotations
@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from idol_lightning import geometry as G
-from idol_lightning.evaluation import orientation_methods as om
-from idol_lightning.evaluation.scorer import aligned_errors
+from idol_lightning.methods import orientation as om
+from idol_lightning.metrics.alignment import aligned_errors
 from test_orientation_methods import synthetic_trajectory
 
 TUNE = {"q_scale": [1e-4, 1e-6], "r_scale": [1.0, 10.0]}
@@ -130,7 +130,7 @@ def test_an_ensemble_needs_members():
 def test_an_ensemble_row_takes_its_members_from_its_ensemble_runs():
     """``ensemble_runs: [NAME]`` fills ``members`` from ``checkpoints['orientnet@NAME']``; without that
     checkpoint the row is skipped (as a learned row without its network)."""
-    cfg = {"orientnet_ensemble": {"_target_": "idol_lightning.evaluation.orientation_methods.OrientNetEnsembleMethod",
+    cfg = {"orientnet_ensemble": {"_target_": "idol_lightning.methods.orientation.OrientNetEnsembleMethod",
                                   "checkpoint": None, "ensemble_runs": ["orientnet_seed1"], "opt_in": True}}
     assert om.instantiate_methods(cfg, {"orientnet": "a.ckpt"}) == []
     (method,) = om.instantiate_methods(cfg, {"orientnet": "a.ckpt", "orientnet@orientnet_seed1": "b.ckpt"})

@@ -12,8 +12,8 @@ from idol_lightning import geometry as G
 from idol_lightning.calibration.magnetometer import fit_ellipsoid
 from idol_lightning.calibration.orientnet_sigma import (FEATURES, FLOOR, SigmaModel, _trailing_mean, sigma_features,
                                                        tilt_heading, world_covariance)
-from idol_lightning.evaluation import orientation_methods as om
-from idol_lightning.evaluation.scorer import aligned_errors
+from idol_lightning.methods import orientation as om
+from idol_lightning.metrics.alignment import aligned_errors
 from test_orientation_methods import synthetic_trajectory
 
 BIAS_STATE = {"bias_walk": 1e-10, "bias_sigma": 0.02, "gate": None}

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from idol_lightning import geometry as G
-from idol_lightning.baselines.position import (
+from idol_lightning.methods.position.pdr import (
     PAPER_STRIDE_M, WEINBERG_K, detect_steps, fit_heading_offset, pdr, pdr_positions, stride_lengths,
     walking_heading,
 )

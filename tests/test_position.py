@@ -12,7 +12,7 @@ from idol_lightning.data.trajectory import Trajectory, TrajectoryMeta
 from idol_lightning.geometry import from_yaw, quat_conj, quat_mul, quat_rotate
 from idol_lightning.models.position_net import PositionNet, chain_windows, window_starts
 from idol_lightning.modules.position_module import masked_window_mse, trajectory_positions
-from idol_lightning.orientation_sources import ApiOrientation, GroundTruthOrientation, LearnedOrientation
+from idol_lightning.methods.orientation.sources import ApiOrientation, GroundTruthOrientation, LearnedOrientation
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 

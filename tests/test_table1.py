@@ -19,7 +19,7 @@ from omegaconf import OmegaConf
 from conftest import BROAD_ROOT, compose
 from idol_lightning.calibration.magnetometer import fit_ellipsoid
 from idol_lightning.cli.table1 import table1_main
-from idol_lightning.evaluation.runs import BROAD_LABEL, best_checkpoint, find_runs, load_methods_config, run_label
+from idol_lightning.runs import BROAD_LABEL, best_checkpoint, find_runs, load_methods_config, run_label
 from idol_lightning.data.broad_reader import BROAD_ATTRIBUTION, read_broad_root
 from idol_lightning.evaluation.tables import TABLE1_SPEC, load_spec, run_table
 from test_orientation_methods import save_checkpoint
@@ -179,10 +179,10 @@ def test_an_opt_in_method_runs_only_when_named(sweeps, tmp_path):
 def test_cross_building_reuses_each_columns_tuned_methods(sweeps, tmp_path, monkeypatch):
     """The cross-building table runs each column's methods as Table 1 tuned them: tuning happens once
     per column (in Table 1), not again for the cross-building runs."""
-    from idol_lightning.evaluation import tables
+    from idol_lightning.evaluation.tables import orientation as orientation_tables
 
-    tuned_for, tune = [], tables.tune_methods
-    monkeypatch.setattr(tables, "tune_methods", lambda methods, validation, label, out_dir=None: (
+    tuned_for, tune = [], orientation_tables.tune_methods
+    monkeypatch.setattr(orientation_tables, "tune_methods", lambda methods, validation, label, out_dir=None: (
         tuned_for.append(label), tune(methods, validation, label, out_dir))[1])
     spec = {**load_spec(TABLE1_SPEC), "methods": ["vqf", "orientnet_ekf_tuned"]}
     result = run_table(spec, tmp_path / "t", orientnet_runs=[sweeps / "orientnet"], cross_building=True, wandb=False)

@@ -137,8 +137,8 @@ def tiny_trajectory(tiny_root):
 @pytest.mark.parametrize("source", ["ground_truth", "api"])
 def test_tlio_method_starts_at_the_initial_pose(tlio_run, tiny_trajectory, use_filter, source):
     from idol_lightning.methods.position import initial_position
-    from idol_lightning.methods.tlio import TlioMethod
-    from idol_lightning.orientation_sources import ApiOrientation, GroundTruthOrientation
+    from idol_lightning.methods.position.tlio import TlioMethod
+    from idol_lightning.methods.orientation.sources import ApiOrientation, GroundTruthOrientation
 
     orientation = GroundTruthOrientation() if source == "ground_truth" else ApiOrientation()
     method = TlioMethod(str(tlio_run / "checkpoints" / "last.ckpt"), orientation, filter=use_filter)
@@ -159,7 +159,7 @@ def test_tlio_method_starts_at_the_initial_pose(tlio_run, tiny_trajectory, use_f
 
 
 def test_tlio_method_settings_and_short_trajectories(tlio_run, tiny_trajectory):
-    from idol_lightning.methods.tlio import TlioMethod
+    from idol_lightning.methods.position.tlio import TlioMethod
 
     checkpoint = str(tlio_run / "checkpoints" / "last.ckpt")
     with pytest.raises(ConfigError, match="ekf settings"):
@@ -172,7 +172,7 @@ def test_tlio_method_settings_and_short_trajectories(tlio_run, tiny_trajectory):
 
 
 def test_position_nees_report_on_tiny(tlio_run, tiny_trajectory):
-    from idol_lightning.methods.tlio import tlio_position_nees
+    from idol_lightning.methods.position.tlio import tlio_position_nees
 
     report = tlio_position_nees(str(tlio_run / "checkpoints" / "last.ckpt"), [tiny_trajectory])
     t, nees = report.trajectories[tiny_trajectory.meta.name]
@@ -182,7 +182,7 @@ def test_position_nees_report_on_tiny(tlio_run, tiny_trajectory):
 
 
 def test_nees_calibration_scales_the_network_covariance_to_a_consistent_filter(tlio_run, tiny_trajectory):
-    from idol_lightning.methods.tlio import TlioMethod
+    from idol_lightning.methods.position.tlio import TlioMethod
 
     method = TlioMethod(str(tlio_run / "checkpoints" / "last.ckpt"), calibrate_nees=True)
     assert method.needs_tuning and not TlioMethod(str(tlio_run / "checkpoints" / "last.ckpt")).needs_tuning

@@ -12,24 +12,24 @@
 # filters default to heading (one heading offset per trajectory, BROAD's convention), the relative
 # and learned methods to none; start = one rotation at the first sample (docs/metrics.md) at the first sample.
 api:
-  _target_: idol_lightning.evaluation.orientation_methods.ApiMethod
+  _target_: idol_lightning.methods.orientation.ApiMethod
 gyro:
-  _target_: idol_lightning.evaluation.orientation_methods.GyroMethod
+  _target_: idol_lightning.methods.orientation.GyroMethod
 madgwick:
-  _target_: idol_lightning.evaluation.orientation_methods.ClassicalMethod
+  _target_: idol_lightning.methods.orientation.ClassicalMethod
   filter: madgwick
   calibration: auto
   params:
     gain: 0.041          # β (rad/s), Madgwick's MARG value
 mahony:
-  _target_: idol_lightning.evaluation.orientation_methods.ClassicalMethod
+  _target_: idol_lightning.methods.orientation.ClassicalMethod
   filter: mahony
   calibration: auto
   params:
     k_p: 1.0             # proportional gain (1/s)
     k_i: 0.3             # integral gain (gyro bias)
 vqf:
-  _target_: idol_lightning.evaluation.orientation_methods.ClassicalMethod
+  _target_: idol_lightning.methods.orientation.ClassicalMethod
   filter: vqf
   calibration: auto
   params:
@@ -40,7 +40,7 @@ vqf:
     restBiasEstEnabled: true
     magDistRejectionEnabled: true
 muse:
-  _target_: idol_lightning.evaluation.orientation_methods.ClassicalMethod
+  _target_: idol_lightning.methods.orientation.ClassicalMethod
   filter: muse
   calibration: auto
   params:
@@ -52,15 +52,15 @@ muse:
     init_window: 0.1     # s
     correction_rate_hz: 25.0
 brossard:
-  _target_: idol_lightning.evaluation.orientation_methods.BrossardMethod
+  _target_: idol_lightning.methods.orientation.BrossardMethod
   checkpoint: null
 orientnet: &orientnet
-  _target_: idol_lightning.evaluation.orientation_methods.OrientNetMethod
+  _target_: idol_lightning.methods.orientation.OrientNetMethod
   checkpoint: null
 # The paper's filter at the paper's Q, as the paper specifies it: an ablation of orientnet_ekf_chosen
 # (Table 1's OrientNet + EKF); the paper's OrientNet+EKF numbers are shown beside both rows.
 orientnet_ekf:
-  _target_: idol_lightning.evaluation.orientation_methods.OrientNetEkfMethod
+  _target_: idol_lightning.methods.orientation.OrientNetEkfMethod
   checkpoint: null
   q_scale: 0.005         # EKF process noise Q = q_scale·I₃ (rad² per step, paper)
   r_scale: 1.0           # factor on OrientNet's covariance (paper: 1)
@@ -72,7 +72,7 @@ orientnet_ekf:
 # below, so its validation RMSE is never above theirs. What was chosen, and every cell's score, go to
 # <table>/building<k>/tuning.json and the notes under table1.md.
 orientnet_ekf_chosen: &orientnet_ekf_chosen
-  _target_: idol_lightning.evaluation.orientation_methods.OrientNetEkfChoiceMethod
+  _target_: idol_lightning.methods.orientation.OrientNetEkfChoiceMethod
   checkpoint: null
   variants:              # null: the paper's EKF; else GyroBiasEKF (filters/gyro_bias_ekf.py)
     paper: null          # no bias state, no gate
@@ -93,7 +93,7 @@ orientnet_ekf_chosen: &orientnet_ekf_chosen
 # correlated over seconds where the EKF treats its 100 measurements a second as independent.
 # calibrate_sigma: one factor on the state covariance fitted on the same trajectories (|δ|²/tr P averages 1).
 orientnet_ekf_tuned:
-  _target_: idol_lightning.evaluation.orientation_methods.OrientNetEkfMethod
+  _target_: idol_lightning.methods.orientation.OrientNetEkfMethod
   checkpoint: null
   tune:
     q_scale: [5.0e-3, 1.0e-3, 1.0e-4, 1.0e-5, 1.0e-6, 1.0e-7, 1.0e-8]
@@ -103,7 +103,7 @@ orientnet_ekf_tuned:
 # tuned and calibrated the same way. Without a bias state a phone gyro's turn-on bias (~0.01 rad/s)
 # becomes a drift that only OrientNet's measurements can pull back.
 orientnet_ekf_bias:
-  _target_: idol_lightning.evaluation.orientation_methods.OrientNetEkfMethod
+  _target_: idol_lightning.methods.orientation.OrientNetEkfMethod
   checkpoint: null
   gyro_bias:
     bias_walk: 1.0e-10   # (rad/s)² per step
@@ -122,7 +122,7 @@ orientnet_ekf_bias:
 # orientnet_ekf_sigma_model ...): it did not beat orientnet_ekf_chosen at paper scale (README).
 orientnet_ekf_sigma_model:
   <<: *orientnet_ekf_chosen
-  _target_: idol_lightning.evaluation.orientation_methods.OrientNetEkfSigmaModelMethod
+  _target_: idol_lightning.methods.orientation.OrientNetEkfSigmaModelMethod
   ridge: 1.0e-3          # L2 penalty on the standardised features' weights
   opt_in: true
 # Beyond the paper: a deep ensemble of OrientNets, the column's network and the run of the same building
@@ -132,12 +132,12 @@ orientnet_ekf_sigma_model:
 # (EnsembleMeasurements). Opt-in: it needs the further trainings (make table1-ensemble).
 orientnet_ensemble:
   <<: *orientnet
-  _target_: idol_lightning.evaluation.orientation_methods.OrientNetEnsembleMethod
+  _target_: idol_lightning.methods.orientation.OrientNetEnsembleMethod
   ensemble_runs: [orientnet_seed1]
   opt_in: true
 orientnet_ekf_chosen_ensemble:   # Table 1's EKF choice (the same variants and grid) on the ensemble's measurement
   <<: *orientnet_ekf_chosen
-  _target_: idol_lightning.evaluation.orientation_methods.OrientNetEkfEnsembleMethod
+  _target_: idol_lightning.methods.orientation.OrientNetEkfEnsembleMethod
   ensemble_runs: [orientnet_seed1]
   opt_in: true
 # Rows with runs of their own (beyond the paper): OrientNet trained otherwise, its checkpoint the run

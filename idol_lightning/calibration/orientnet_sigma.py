@@ -28,7 +28,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from idol_lightning.baselines.orientation import gyro_integration
+from idol_lightning.filters import gyro_integration
 from idol_lightning.calibration.magnetometer import MagCalibration
 from idol_lightning.data.trajectory import Trajectory
 from idol_lightning.data.idol_layout import STANDARD_GRAVITY

@@ -117,7 +117,7 @@ def build_score_parser() -> argparse.ArgumentParser:
 def score_main(argv: list[str]) -> int:
     """``idol-eval score ...``: score prediction files of any method against a dataset root, or a
     run's predictions against the run's own test set."""
-    from idol_lightning.evaluation.runs import data_trajectories
+    from idol_lightning.runs import data_trajectories
     from idol_lightning.evaluation.scorer import score, score_command, write_report
 
     parser = build_score_parser()

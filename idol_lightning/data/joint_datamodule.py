@@ -18,6 +18,7 @@ from typing import Any, Literal, Optional
 
 import numpy as np
 
+from idol_lightning.calibration.checkpoint import calibration_for, checkpoint_calibrations
 from idol_lightning.config_schema import ConfigError
 from idol_lightning.data.datamodule import OrientationDataModule, _plain
 from idol_lightning.data.features import valid_position_mask
@@ -42,20 +43,13 @@ class JointDataModule(OrientationDataModule):
         super().__init__(root, window=window, calibration=calibration, **kwargs)
         for key, value in list(self.hparams.items()):  # checkpoints load with weights_only: no OmegaConf
             self.hparams[key] = _plain(value)
-        from idol_lightning.inference import OrientationPredictor
-
-        self._predictor = OrientationPredictor.from_checkpoint(str(orientation_checkpoint))
-        self.calibrations = dict(self._predictor.calibrations)
+        calibrations, self._checkpoint_recording = checkpoint_calibrations(str(orientation_checkpoint))
+        self.calibrations = dict(calibrations)
 
     def calibrate(self, traj: Trajectory) -> np.ndarray:
         """Calibrated magnetometer of ``traj`` (unit sphere) with the OrientNet checkpoint's calibration
         of its building (its only one when it has one; as OrientNet inference does)."""
-        return np.asarray(self._predictor.calibration_for(traj).apply(traj.mag))
-
-    def load_state_dict(self, state_dict: dict) -> None:
-        """Restore the calibrations of a joint checkpoint (a resumed run keeps the ones it started with)."""
-        super().load_state_dict(state_dict)
-        self._predictor.calibrations = self.calibrations
+        return np.asarray(calibration_for(traj, self.calibrations, self._checkpoint_recording).apply(traj.mag))
 
     def _arrays(self, trajectories: list[Trajectory]) -> dict[str, list[np.ndarray]]:
         arrays = super()._arrays(trajectories)  # x, q, mask (orientation), dt

@@ -4,7 +4,7 @@ The selection of buildings, folders and the fit / validation / test split are th
 :class:`~idol_lightning.data.datamodule.OrientationDataModule` (the same ``data`` config keys). What
 differs is what a sample holds: the IMU rotated into the world frame by the configured orientation
 source (``orientation_source``: ground truth, the phone's API aligned at the start, or OrientNet +
-EKF; :mod:`idol_lightning.orientation_sources`) and the ground-truth x-y position. The orientation
+EKF; :mod:`idol_lightning.methods.orientation.sources`) and the ground-truth x-y position. The orientation
 is computed once per trajectory and kept with its arrays.
 
 Items: ``{"x": (T, 6) [a_lin m/s², ω rad/s] world frame, "p": (T, 2) m world x-y, "mask": (T,)
@@ -23,7 +23,7 @@ import numpy as np
 from idol_lightning.data.datamodule import OrientationDataModule, _plain
 from idol_lightning.data.features import valid_position_mask, world_frame_inputs
 from idol_lightning.data.trajectory import Trajectory
-from idol_lightning.orientation_sources import GroundTruthOrientation, OrientationSource
+from idol_lightning.data.orientation_source import GroundTruthOrientation, OrientationSource
 
 log = logging.getLogger(__name__)
 
@@ -31,7 +31,7 @@ log = logging.getLogger(__name__)
 class PositionDataModule(OrientationDataModule):
     """Windows of world-frame ``[a_lin, ω] → x-y position`` for training; whole trajectories for val/test.
 
-    ``orientation_source``: an :class:`~idol_lightning.orientation_sources.OrientationSource`
+    ``orientation_source``: an :class:`~idol_lightning.methods.orientation.sources.OrientationSource`
     (``conf/orientation/*.yaml``); default ground truth. All other arguments as
     :class:`~idol_lightning.data.datamodule.OrientationDataModule`; ``calibration`` applies only to
     the learned orientation source, which uses its own checkpoint's calibration, so it is ``none`` here

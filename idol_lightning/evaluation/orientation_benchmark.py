@@ -22,7 +22,8 @@ import numpy as np
 
 from idol_lightning.data.trajectory import Trajectory, TrajectoryMeta
 from idol_lightning.evaluation.figures import cdf_figure, error_over_time_figure, sigma_figure
-from idol_lightning.evaluation.scorer import ALL, aligned_errors
+from idol_lightning.evaluation.scorer import ALL
+from idol_lightning.metrics.alignment import aligned_errors
 from idol_lightning.methods.base import Method, MethodOutput
 from idol_lightning.metrics import SIGMA_LEVELS, error_stats
 

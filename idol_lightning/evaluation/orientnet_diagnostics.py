@@ -39,8 +39,8 @@ import numpy as np
 from scipy.stats import spearmanr
 
 from idol_lightning.data.trajectory import Trajectory
-from idol_lightning.evaluation.orientation_methods import OrientNetEkfMethod, describe_filter, with_ground_truth
-from idol_lightning.evaluation.scorer import aligned_errors
+from idol_lightning.methods.orientation import OrientNetEkfMethod, describe_filter, with_ground_truth
+from idol_lightning.metrics.alignment import aligned_errors
 from idol_lightning.geometry import boxminus, quat_conj, quat_mul, quat_rotate, yaw_of
 from idol_lightning.inference import OrientationPredictor
 

@@ -33,9 +33,9 @@ def run_references(trajectories: Sequence[Trajectory], out_dir: Path,
     have no API orientation (BROAD), a filter where no calibration can be fitted (a warning); a
     reference never stops the run it is compared with.
     """
-    from idol_lightning.evaluation.orientation_methods import instantiate_methods
+    from idol_lightning.methods.orientation import instantiate_methods
     from idol_lightning.evaluation.runner import run_methods
-    from idol_lightning.evaluation.runs import load_methods_config
+    from idol_lightning.runs import load_methods_config
 
     results: dict[str, dict] = {}
     skipped: dict[str, str] = {}

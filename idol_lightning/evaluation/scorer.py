@@ -33,6 +33,7 @@ from idol_lightning.evaluation.predictions import (
     read_prediction,
     resample_prediction,
 )
+from idol_lightning.metrics.alignment import ALIGN_MODES, align_to_truth
 from idol_lightning.metrics import (
     ATE,
     DRTE,
@@ -40,20 +41,10 @@ from idol_lightning.metrics import (
     TRTE,
     CovarianceCalibration,
     OrientationErrorStats,
-    align_heading,
-    align_orientation,
     align_position,
     heading_offset,
-    orientation_errors,
 )
 
-# "none": predictions are in the ground truth's frame; "start": orientations aligned by the first
-# scored step's orientation and positions translated to its position; "start_yaw": as "start",
-# and positions also rotated about z by the initial heading difference (needs orientations);
-# "heading": orientations rotated about z by one heading offset, the circular mean over the
-# trajectory's scored steps (metrics.heading_offset: a z-up frame differs from the ground truth's
-# by a heading only), positions translated to the start and rotated by the same offset.
-ALIGN_MODES = ("none", "start", "start_yaw", "heading")
 READERS = {"idol": ("idol_lightning.data.idol_reader", "read_idol_root"),
            "broad": ("idol_lightning.data.broad_reader", "read_broad_root")}
 ALL = "all"
@@ -111,33 +102,6 @@ class _Scores:
         return self.orientation.compute()["errors"].numpy() if "orientation" in self.used else np.zeros(0)
 
 
-def _first(valid: np.ndarray) -> int:
-    return int(np.argmax(valid))
-
-
-def align_to_truth(q_est: np.ndarray, q_gt: np.ndarray, valid: np.ndarray, align: str) -> np.ndarray:
-    """``q_est (N, 4)`` brought into the ground truth's frame by ``align`` (one of ``ALIGN_MODES``),
-    using the ``valid (N,)`` steps: the one place every orientation score aligns."""
-    if align == "none" or not valid.any():
-        return q_est
-    if align == "heading":
-        return align_heading(q_est, q_gt, valid)
-    return align_orientation(q_est, q_gt, at=_first(valid))
-
-
-def aligned_errors(traj: Trajectory, q: np.ndarray, align: str = "none") -> np.ndarray:
-    """Per-step angle error (rad) of ``q (N, 4)`` as the scorer computes it; NaN where not scored
-    (no finite ground truth, or outside ``traj.mask``)."""
-    valid = np.isfinite(traj.q_gt).all(axis=1)
-    if traj.mask is not None:
-        valid &= np.asarray(traj.mask, dtype=bool)
-    errors = np.full(len(traj), np.nan)
-    if valid.any():
-        q = align_to_truth(q, traj.q_gt, valid, align)
-        errors[valid] = orientation_errors(traj.q_gt[valid], q[valid]).numpy()
-    return errors
-
-
 def _t(x: np.ndarray) -> torch.Tensor:
     """A float64 (or bool) copy: trajectory arrays may be read-only views."""
     x = np.asarray(x)
@@ -167,7 +131,7 @@ def _score_one(traj: Trajectory, pred: Prediction, align: str, targets: list[_Sc
             offset = None
             if align == "heading":
                 offset = heading_offset(pred.q, traj.q_gt, base & np.isfinite(traj.q_gt).all(axis=1))
-            p_est = align_position(p_est, p_gt, pred.q, traj.q_gt, yaw=align == "start_yaw", at=_first(valid),
+            p_est = align_position(p_est, p_gt, pred.q, traj.q_gt, yaw=align == "start_yaw", at=int(np.argmax(valid)),
                                    yaw_offset=offset)
         # Masked rows may hold NaN; metrics skip them through the mask.
         for s in targets:

@@ -37,7 +37,6 @@ one batched call on copies of a trajectory: a step costs about the same for 1 se
 """
 from __future__ import annotations
 
-import math
 from typing import Optional, Sequence, Union
 
 import numpy as np

@@ -3,7 +3,7 @@
 A method estimates orientation, position or both for one trajectory. Its output is checked here
 (shapes, finiteness) and written by the runner as one prediction file per trajectory
 (:mod:`idol_lightning.evaluation.predictions`). ``align`` is the scorer's alignment mode for the
-method's output (``idol_lightning.evaluation.scorer.ALIGN_MODES``): ``"none"`` for estimates already in
+method's output (``idol_lightning.metrics.alignment.ALIGN_MODES``): ``"none"`` for estimates already in
 the ground truth's frame (every position method starts from the known initial pose), ``"heading"``
 for orientations in the method's own z-up frame.
 """
@@ -16,7 +16,7 @@ from typing import Any, ClassVar, Optional, Sequence
 import numpy as np
 
 from idol_lightning.data.trajectory import Trajectory
-from idol_lightning.evaluation.scorer import ALIGN_MODES
+from idol_lightning.metrics.alignment import ALIGN_MODES
 
 
 @dataclass

@@ -25,6 +25,9 @@ from idol_lightning.metrics import ATE, DRTE, TRTE
 from idol_lightning.modules.optimization import build_optimizers
 
 CLASS_KEY = "position_module_class"  # checkpoint entry: "<module>.<class>" of the position module
+# The classes of checkpoints written before CLASS_KEY existed (by name: the subclasses import this module).
+LEGACY_JOINT = "idol_lightning.modules.joint_module.JointModule"
+LEGACY_POSITION = "idol_lightning.modules.position_module.PositionModule"
 HEADING_DISTANCE = 1.0  # m walked along the ground-truth path that give the initial walking direction
 HEADING_WINDOW = 200  # samples (2 s at 100 Hz): the fallback when the path never gets that far
 
@@ -127,15 +130,11 @@ def load_position_module(path: str, map_location: str = "cpu") -> PositionTaskMo
     (``orientnet_config`` in the hyperparameters), else a
     :class:`~idol_lightning.modules.position_module.PositionModule`.
     """
-    from idol_lightning.modules.joint_module import JointModule
-    from idol_lightning.modules.position_module import PositionModule
-
     checkpoint = torch.load(path, map_location=map_location, weights_only=True)
     name = checkpoint.get(CLASS_KEY)
-    if name is not None:
-        module_cls = hydra.utils.get_class(name)
-    else:
-        module_cls = JointModule if "orientnet_config" in checkpoint.get("hyper_parameters", {}) else PositionModule
+    if name is None:
+        name = LEGACY_JOINT if "orientnet_config" in checkpoint.get("hyper_parameters", {}) else LEGACY_POSITION
+    module_cls = hydra.utils.get_class(name)
     if not (isinstance(module_cls, type) and issubclass(module_cls, PositionTaskModule)):
         raise ValueError(f"{path}: {name} is not a position module")
     return module_cls.load_from_checkpoint(path, map_location=map_location).eval()

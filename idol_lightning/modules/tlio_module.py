@@ -23,7 +23,7 @@ Validation and test (:meth:`TlioModule.trajectory_positions`) are **network only
 windows every ``step`` samples, each window's x-y displacement divided by its duration is its mean
 velocity at its centre time, linearly interpolated to every sample interval and integrated with the
 interval's ``dt``. The stochastic-cloning EKF that fuses the same displacements with the IMU is
-:class:`~idol_lightning.methods.tlio.TlioMethod`.
+:class:`~idol_lightning.methods.position.tlio.TlioMethod`.
 """
 from __future__ import annotations
 

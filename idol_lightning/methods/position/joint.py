@@ -6,7 +6,7 @@ from typing import Optional
 
 from idol_lightning.data.trajectory import Trajectory
 from idol_lightning.methods.base import MethodOutput
-from idol_lightning.methods.position import PositionMethod, initial_position
+from idol_lightning.methods.position.base import PositionMethod, initial_position
 
 
 class JointMethod(PositionMethod):

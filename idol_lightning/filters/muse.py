@@ -33,7 +33,7 @@ from typing import Optional
 
 import numpy as np
 
-from idol_lightning.baselines.orientation.classical import check_imu_inputs
+from idol_lightning.filters.classical import check_imu_inputs
 from idol_lightning.geometry import from_rotmat, integrate_gyro, normalize, quat_conj, quat_mul, quat_rotate
 
 

@@ -1,15 +1,21 @@
-"""Brossard et al. (RA-L 2020) orientation baseline: the learned gyro denoiser, integrated open loop."""
+"""Brossard et al. (RA-L 2020) orientation baseline: the learned gyro denoiser, integrated open loop, as a method."""
 from __future__ import annotations
 
-from typing import Union
+import functools
+from typing import Optional, Union
 
 import numpy as np
 import torch
 
-from idol_lightning.baselines.orientation.classical import check_imu_inputs
+from idol_lightning.filters.classical import check_imu_inputs
 from idol_lightning.data.idol_layout import STANDARD_GRAVITY
+from idol_lightning.data.trajectory import Trajectory
 from idol_lightning.geometry import integrate_gyro, normalize
+from idol_lightning.methods.base import MethodOutput
 from idol_lightning.models.gyro_denoiser import GyroDenoiser
+from idol_lightning.methods.orientation.base import (
+    BROSSARD, IDENTITY, OrientationMethod, from_true_start, need_ground_truth,
+)
 from idol_lightning.modules.gyro_denoising_module import GyroDenoisingModule
 
 
@@ -40,3 +46,31 @@ def brossard(module_or_net: Union[GyroDenoisingModule, GyroDenoiser], acc, gyr, 
         net.train(was_training)
     q = integrate_gyro(normalize(torch.from_numpy(q0)), gyr_hat[1:], 1.0 / float(rate_hz))
     return normalize(q).numpy()
+
+
+class BrossardMethod(OrientationMethod):
+    """Brossard et al. 2020: the learned gyro denoiser (``GyroDenoisingModule`` checkpoint), integrated
+    open loop (:func:`brossard`) from the true initial
+    orientation (at the ground truth's first finite step)."""
+
+    name = "brossard"
+    align = "none"
+    needs_checkpoint = BROSSARD
+
+    def __init__(self, checkpoint: str, name: Optional[str] = None) -> None:
+        if not checkpoint:
+            raise ValueError("BrossardMethod: a checkpoint path is required")
+        self.checkpoint = str(checkpoint)
+        super().__init__(name)
+
+    @functools.cached_property
+    def module(self) -> GyroDenoisingModule:
+        """The trained denoiser, loaded on first use (CPU)."""
+        return GyroDenoisingModule.load_from_checkpoint(self.checkpoint, map_location="cpu").eval()
+
+    def unavailable(self, traj: Trajectory) -> Optional[str]:
+        return need_ground_truth(traj)
+
+    def estimate(self, traj: Trajectory) -> MethodOutput:
+        q_rel = brossard(self.module, traj.acc, traj.gyr, traj.rate, IDENTITY)
+        return MethodOutput(q=from_true_start(traj, q_rel))

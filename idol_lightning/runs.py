@@ -24,7 +24,7 @@ log = logging.getLogger(__name__)
 # A methods-config key: ``opt_in: true`` leaves the method out of a table's ``methods: all`` (name it to run it).
 OPT_IN = "opt_in"
 
-# Checkpoint kinds, as in evaluation.orientation_methods.
+# Checkpoint kinds: the kind of run a method needs (methods.orientation re-exports them).
 ORIENTNET, BROSSARD, POSITION = "orientnet", "brossard", "position"
 DEFAULT_METHODS = CONFIG_DIR / "methods" / "orientation.yaml"
 BROAD_LABEL = "BROAD"

@@ -22,13 +22,13 @@ A source is called on a :class:`~idol_lightning.data.trajectory.Trajectory` and 
 from __future__ import annotations
 
 import logging
-from abc import ABC, abstractmethod
 from pathlib import Path
 from typing import Any, Optional, Sequence
 
 import numpy as np
 
 from idol_lightning.config_schema import ConfigError
+from idol_lightning.data.orientation_source import GroundTruthOrientation, OrientationSource  # noqa: F401 (re-exported)
 from idol_lightning.data.trajectory import Trajectory
 from idol_lightning.data.validation import DataError
 from idol_lightning.metrics import heading_offset
@@ -40,53 +40,6 @@ log = logging.getLogger(__name__)
 # (variant, checkpoint, its mtime, validation trajectories) and its output per trajectory.
 _TUNED: dict[tuple, Any] = {}
 _ORIENTATIONS: dict[tuple, np.ndarray] = {}
-
-
-class OrientationSource(ABC):
-    """Base class: :meth:`orientation` gives ``q (N, 4)`` device → ground-truth world frame."""
-
-    name: str = "source"
-    needs_preparation: bool = False  # True when prepare() must see validation trajectories first
-
-    def prepare(self, validation: Sequence[Trajectory]) -> None:
-        """Choose free settings on held-out training trajectories (default: none)."""
-
-    def unavailable(self, traj: Trajectory) -> Optional[str]:
-        """Why the source cannot give an orientation for ``traj``, or None."""
-        return None
-
-    @abstractmethod
-    def orientation(self, traj: Trajectory) -> np.ndarray:
-        """``q (N, 4)`` for ``traj`` (checked by :meth:`__call__`)."""
-
-    def __call__(self, traj: Trajectory) -> np.ndarray:
-        reason = self.unavailable(traj)
-        if reason is not None:
-            raise DataError(traj.meta.source, f"orientation source '{self.name}' cannot run: {reason}")
-        q = np.asarray(self.orientation(traj), dtype=np.float64)
-        if q.shape != (len(traj), 4):
-            raise ValueError(f"{traj.meta.source}: orientation source '{self.name}' returned shape {q.shape}, "
-                             f"expected ({len(traj)}, 4)")
-        return q
-
-    def describe(self) -> dict[str, Any]:
-        """Plain settings for run metadata and tables."""
-        return {"name": self.name}
-
-    def __repr__(self) -> str:
-        return f"{type(self).__name__}({self.describe()})"
-
-
-class GroundTruthOrientation(OrientationSource):
-    """The ground-truth orientation ``q_gt`` (rows where it is not finite stay NaN and are masked)."""
-
-    name = "ground_truth"
-
-    def unavailable(self, traj: Trajectory) -> Optional[str]:
-        return None if traj.q_gt is not None else "the trajectory has no ground-truth orientation (q_gt)"
-
-    def orientation(self, traj: Trajectory) -> np.ndarray:
-        return traj.q_gt
 
 
 class ApiOrientation(OrientationSource):
@@ -139,7 +92,7 @@ class LearnedOrientation(OrientationSource):
     def __init__(self, checkpoint: Optional[str] = None, variant: str = "orientnet_ekf_bias",
                  runs_dir: Optional[str] = None, methods_config: Optional[str] = None,
                  name: str = "learned") -> None:
-        from idol_lightning.evaluation.runs import DEFAULT_METHODS, load_methods_config
+        from idol_lightning.runs import DEFAULT_METHODS, load_methods_config
 
         self.checkpoint = None if checkpoint in (None, "") else str(checkpoint)
         if self.checkpoint is not None and not Path(self.checkpoint).is_file():
@@ -161,7 +114,7 @@ class LearnedOrientation(OrientationSource):
         """The OrientNet checkpoint used for ``traj`` (given, or the building's Table-1 run)."""
         if self.checkpoint is not None:
             return self.checkpoint
-        from idol_lightning.evaluation.runs import ORIENTNET, best_checkpoint, find_runs
+        from idol_lightning.runs import ORIENTNET, best_checkpoint, find_runs
 
         how = (f"train one with `make table1 PRESET=<preset>` (or `python train.py +experiment=table1_orientnet "
                f"building=b{traj.meta.building}`) and pass orientation.checkpoint=<run>/checkpoints/<best>.ckpt")
@@ -186,7 +139,7 @@ class LearnedOrientation(OrientationSource):
         return self.variant, repr(sorted(self._node.items())), path, Path(path).stat().st_mtime_ns, validation
 
     def _method(self, traj: Trajectory):
-        from idol_lightning.evaluation.orientation_methods import instantiate_methods
+        from idol_lightning.methods.registry import instantiate_methods
 
         key = self._key(traj)
         path = key[2]

@@ -21,7 +21,7 @@ information of non-overlapping windows); :func:`tlio_position_nees` measures whe
 for a trained network.
 
 Initial state: the filter starts at the initial pose, the first sample with a finite ground-truth
-position (:func:`~idol_lightning.methods.position.initial_position`) where the orientation source is
+position (:func:`~idol_lightning.methods.position.base.initial_position`) where the orientation source is
 finite too (the same sample unless the source has a gap there): position = the ground truth there
 (x, y and z; z = 0 when not finite), attitude = the orientation source there, biases zero. Velocity:
 the network's first displacement divided by its window's duration (m/s), the mean velocity over the
@@ -55,9 +55,9 @@ from idol_lightning.data.features import world_frame_inputs
 from idol_lightning.data.trajectory import Trajectory
 from idol_lightning.filters.tlio_ekf import Displacements, TlioFilter, TlioInit, TlioStates, position_nees
 from idol_lightning.methods.base import MethodOutput
-from idol_lightning.methods.position import PositionMethod, initial_position
+from idol_lightning.methods.position.base import PositionMethod, initial_position
 from idol_lightning.modules.tlio_module import TlioModule, window_starts
-from idol_lightning.orientation_sources import OrientationSource
+from idol_lightning.methods.orientation.sources import OrientationSource
 
 log = logging.getLogger(__name__)
 

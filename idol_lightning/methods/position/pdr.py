@@ -10,17 +10,26 @@ physical step" with a fixed stride of 0.67 m and the phone's heading. Here:
 3. :func:`pdr_positions`: each step advances the position by its stride along the walking heading
    at the step.
 
+:class:`PdrMethod` is the position method of the tables: PDR on any orientation source.
+
 Frames and units: ``acc`` is specific force (m/s², device frame, about +9.81 on the up axis at
 rest), ``t`` s, headings rad in the world frame (z up, counter-clockwise from world x), positions
 m in the world x-y plane. Quaternions are scalar first and map device → world.
 """
 from __future__ import annotations
 
+from typing import Optional
+
 import numpy as np
 from scipy.signal import butter, find_peaks, sosfiltfilt
 from scipy.stats import circmean
 
+from idol_lightning.data.trajectory import Trajectory
 from idol_lightning.geometry import yaw_of
+from idol_lightning.methods.base import MethodOutput
+from idol_lightning.methods.orientation.base import IDENTITY
+from idol_lightning.methods.orientation.sources import OrientationSource
+from idol_lightning.methods.position.base import PositionMethod, initial_position
 
 PAPER_STRIDE_M = 0.67  # m per step, the paper's PDR baseline
 MAX_STEP_S = 1.0  # s, the longest a single step is taken to last (longer gaps are pauses)
@@ -236,3 +245,34 @@ def fit_heading_offset(device_yaw: np.ndarray, p_gt: np.ndarray, t: np.ndarray, 
     chosen = moving & (t <= t[np.argmax(moving)] + seconds)
     direction = np.arctan2(velocity[chosen, 1], velocity[chosen, 0])
     return float(_wrap(circmean(direction - device_yaw[chosen], high=np.pi, low=-np.pi)))
+
+
+class PdrMethod(PositionMethod):
+    """Pedestrian dead reckoning (paper: a step every detected accelerometer peak, 0.67 m, heading
+    from the phone's orientation).
+
+    The walking direction is the device heading from the orientation source plus one constant grip
+    offset fitted on the first ``align_s`` seconds of the ground-truth path (the initial pose; a
+    subject may hold the phone at 90° to the walking direction). ``stride_model``: ``"fixed"``
+    (``stride_m``) or ``"weinberg"``.
+    """
+
+    def __init__(self, orientation: Optional[OrientationSource] = None, stride_m: float = 0.67,
+                 stride_model: str = "fixed", align_s: float = 10.0, name: Optional[str] = None) -> None:
+        if not stride_m > 0:
+            raise ValueError(f"PdrMethod: stride_m must be > 0 m, got {stride_m}")
+        if stride_model not in ("fixed", "weinberg"):
+            raise ValueError(f"PdrMethod: stride_model must be 'fixed' or 'weinberg', got {stride_model!r}")
+        self.stride_m, self.stride_model, self.align_s = float(stride_m), stride_model, float(align_s)
+        super().__init__(orientation, name)
+
+    def estimate(self, traj: Trajectory) -> MethodOutput:
+        q = self.orientation(traj)
+        q = np.where(np.isfinite(q).all(axis=1, keepdims=True), q, IDENTITY)
+        yaw = yaw_of(q)
+        p_gt = np.nan_to_num(traj.p_gt[:, :2])
+        offset = fit_heading_offset(yaw, p_gt, traj.t, seconds=self.align_s)
+        heading = walking_heading(q, offset)
+        pos = pdr(traj.acc, traj.t, heading, model=self.stride_model, stride_m=self.stride_m,
+                  start_xy=initial_position(traj)[1])
+        return MethodOutput(pos=pos, q=q)
