@@ -5,7 +5,6 @@ and ``data.simulate.phones``."""
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 import os
 import subprocess
@@ -26,29 +25,15 @@ from idol_lightning.data.simulator.phones import (
 )
 from idol_lightning.data.simulator.sensors import ImuErrorModel
 from idol_lightning.data.simulator.subjects import KNOWN_SUBJECTS, N_SUBJECTS, UNKNOWN_SUBJECTS
+from simulation_summary import mismatches, summarize
 
 REPO = Path(__file__).resolve().parents[1]
-#: :func:`_digest` of ``simulate_dataset(root, "tiny", 0)`` measured with the simulator of commit f01194e,
-#: before phones could be chosen (the committed results were measured on that output). A change here
-#: means the default simulation changed; a new numpy or scipy that changes floating-point results
-#: would too (re-measure with f01194e's simulator, not with the code under test).
-DEFAULT_TINY_DIGEST = "9d4c4d0251d0221532ec872dae2917aea27e5d077f419308cc9148cf1a3d60f6"
-
-
-def _digest(root: Path) -> str:
-    """SHA-256 over every file's relative path and content: the float64 values of each feather column
-    (not the file bytes, which carry library versions), the JSON files' bytes."""
-    h = hashlib.sha256()
-    for path in sorted(p for p in root.rglob("*") if p.is_file()):
-        h.update(str(path.relative_to(root)).encode())
-        if path.suffix == ".feather":
-            frame = pd.read_feather(path)
-            for column in frame.columns:
-                h.update(column.encode())
-                h.update(np.ascontiguousarray(frame[column].to_numpy(np.float64)).tobytes())
-        else:
-            h.update(path.read_bytes())
-    return h.hexdigest()
+#: :func:`simulation_summary.summarize` of ``simulate_dataset(root, "tiny", 0)`` measured with the simulator
+#: of commit f01194e, before phones could be chosen (the committed results were measured on that output):
+#: ``python tests/simulation_summary.py ROOT tests/reference/tiny_simulation_summary.json`` on a ROOT that
+#: f01194e's simulator wrote (re-measure with that simulator, not with the code under test). Compared within
+#: tolerances that hold across CPUs (``simulation_summary`` says which and why).
+DEFAULT_TINY_SUMMARY = REPO / "tests" / "reference" / "tiny_simulation_summary.json"
 
 
 @pytest.fixture(scope="module")
@@ -60,9 +45,23 @@ def unseen_root(tmp_path_factory) -> Path:
 
 def test_default_simulation_is_unchanged(tiny_root):
     """``tiny_root`` is ``simulate_dataset(root, "tiny", 0)``, i.e. ``phones="single"``."""
-    assert _digest(tiny_root) == DEFAULT_TINY_DIGEST
+    assert mismatches(summarize(tiny_root), json.loads(DEFAULT_TINY_SUMMARY.read_text())) == []
     description = json.loads((tiny_root / SIMULATION_FILE).read_text())
     assert "phones" not in description and all("phone" not in r for r in description["recordings"].values())
+
+
+def test_the_summary_catches_a_change_of_the_simulation(unseen_root):
+    """The tolerances are no blind spot: ``unseen`` phones change only the phone readings (and the phone
+    records of ``simulation.json``), and the comparison flags exactly those, in every file."""
+    found = mismatches(summarize(unseen_root), json.loads(DEFAULT_TINY_SUMMARY.read_text()))
+    feathers = sorted({line.split(" ")[0] for line in found if ".feather" in line})
+    flagged = {(line.split(" ")[0], line.split(" ")[1].rstrip(":")) for line in found if ".feather" in line}
+    phone_columns = {*PHONE_ACC, *PHONE_GYR, *PHONE_MAG, *API_ORIENT}
+    assert len(feathers) == len(list(unseen_root.rglob("*.feather")))
+    assert flagged == {(f, c) for f in feathers for c in phone_columns}
+    assert [line for line in found if ".feather" not in line] == [
+        "simulation.json: keys ['buildings', 'generator', 'phones', 'preset', 'recordings', 'seed'] "
+        "instead of ['buildings', 'generator', 'preset', 'recordings', 'seed']"]
 
 
 def test_units_are_reproducible_and_differ_between_subjects():
