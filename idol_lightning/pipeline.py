@@ -11,11 +11,12 @@ from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.loggers import WandbLogger
 from omegaconf import DictConfig, OmegaConf, open_dict
 
+from idol_lightning.callbacks.prediction_writer import PredictionWriter
 from idol_lightning.callbacks.run_config import CHECKPOINT_KEY, RunConfigInCheckpoint, restorable_groups
 from idol_lightning.config_schema import RUN_KEYS, ConfigError, validate_config
 from idol_lightning.evaluation.report import evaluate_predictions, reference_summary, run_references
 from idol_lightning.evaluation.runs import ORIENTNET
-from idol_lightning.utils.instantiate import instantiate_collection
+from idol_lightning.utils.instantiate import instantiate_collection, without_logger_callbacks
 from idol_lightning.utils.run_metadata import write_run_metadata
 
 log = logging.getLogger(__name__)
@@ -40,11 +41,21 @@ def resolve_ckpt_path(ckpt_path: Optional[str], output_dir: Path, log_dir: Path,
     return str(earlier[-1])
 
 
+def _with_prediction_writer(callbacks: list[L.Callback], output_dir: Path) -> list[L.Callback]:
+    """``callbacks`` with a :class:`PredictionWriter` to ``<output_dir>/predictions`` when they have none
+    (``callbacks=none``): the test stage scores the files it writes (:func:`_evaluate`)."""
+    if any(isinstance(c, PredictionWriter) for c in callbacks):
+        return callbacks
+    log.info("no prediction writer among the callbacks: adding one (the test stage scores its files)")
+    return [*callbacks, PredictionWriter(str(output_dir / "predictions"))]
+
+
 def _build(cfg: DictConfig, extra_callbacks: Sequence[L.Callback] = ()):
     datamodule: L.LightningDataModule = hydra.utils.instantiate(cfg.data)
     module: L.LightningModule = hydra.utils.instantiate(cfg.task)
-    callbacks = instantiate_collection(cfg.get("callbacks")) + list(extra_callbacks)
     loggers = instantiate_collection(cfg.get("logger"))
+    callbacks = without_logger_callbacks(instantiate_collection(cfg.get("callbacks")) + list(extra_callbacks), loggers)
+    callbacks = _with_prediction_writer(callbacks, Path(cfg.paths.output_dir))
     trainer: L.Trainer = hydra.utils.instantiate(cfg.trainer, callbacks=callbacks, logger=loggers or False)
     return datamodule, module, trainer
 
