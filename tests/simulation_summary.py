@@ -19,12 +19,13 @@ Write a reference: ``python tests/simulation_summary.py DATASET_ROOT OUT.json``.
 from __future__ import annotations
 
 import json
-import math
 import sys
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
+
+from tolerant_compare import json_mismatches
 
 #: Allowed difference of a column statistic or sampled value, as a fraction of the column's range.
 FEATHER_TOLERANCE = 1e-6
@@ -57,20 +58,6 @@ def summarize(root: Path) -> dict:
     return summary
 
 
-def _json_mismatches(got, want, where: str) -> list[str]:
-    if isinstance(want, dict) and isinstance(got, dict):
-        if list(got) != list(want):
-            return [f"{where}: keys {sorted(got)} instead of {sorted(want)}"]
-        return [m for key in want for m in _json_mismatches(got[key], want[key], f"{where}.{key}")]
-    if isinstance(want, list) and isinstance(got, list):
-        if len(got) != len(want):
-            return [f"{where}: {len(got)} items instead of {len(want)}"]
-        return [m for i, (g, w) in enumerate(zip(got, want)) for m in _json_mismatches(g, w, f"{where}[{i}]")]
-    if isinstance(want, float) and isinstance(got, (int, float)) and not isinstance(got, bool):
-        return [] if math.isclose(got, want, rel_tol=JSON_RTOL, abs_tol=1e-12) else [f"{where}: {got!r} != {want!r}"]
-    return [] if type(got) is type(want) and got == want else [f"{where}: {got!r} != {want!r}"]
-
-
 def mismatches(got: dict, want: dict) -> list[str]:
     """What differs between two :func:`summarize` results beyond the tolerances, one line per difference."""
     if list(got) != list(want):
@@ -78,7 +65,7 @@ def mismatches(got: dict, want: dict) -> list[str]:
     found = []
     for name, reference in want.items():
         if not name.endswith(".feather"):
-            found += _json_mismatches(got[name], reference, name)
+            found += json_mismatches(got[name], reference, JSON_RTOL, where=name)
             continue
         if list(got[name]["columns"]) != list(reference["columns"]):
             found.append(f"{name}: columns {list(got[name]['columns'])} instead of {list(reference['columns'])}")

@@ -110,8 +110,11 @@ def test_killed_run_resumes_to_identical_weights(tiny_root, tmp_path):
     resumed, uninterrupted = _checkpoint(last), _checkpoint(ref_dir / "checkpoints" / "last.ckpt")
     assert resumed["global_step"] == uninterrupted["global_step"] == 14
     assert resumed["state_dict"].keys() == uninterrupted["state_dict"].keys()
+    # Other processes: within 1e-5 (relative) rather than bit for bit; a resume that repeats, skips or
+    # reorders a batch, or loses the optimiser state or the dropout RNG, moves weights by ~1e-3 (lr).
     for name, weight in uninterrupted["state_dict"].items():
-        assert torch.equal(resumed["state_dict"][name], weight), f"{name} differs after resuming"
+        torch.testing.assert_close(resumed["state_dict"][name], weight, rtol=1e-5, atol=1e-7,
+                                   msg=f"{name} differs after resuming")
 
 
 # ----------------------------------------------------------------------------------------- units

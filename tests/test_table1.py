@@ -23,6 +23,7 @@ from idol_lightning.evaluation.runs import BROAD_LABEL, best_checkpoint, find_ru
 from idol_lightning.data.broad_reader import BROAD_ATTRIBUTION, read_broad_root
 from idol_lightning.evaluation.tables import TABLE1_SPEC, load_spec, run_table
 from test_orientation_methods import save_checkpoint
+from tolerant_compare import json_mismatches, text_mismatches
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 REPO = Path(__file__).resolve().parents[1]
@@ -82,14 +83,16 @@ def test_table1_spec_through_idol_eval_table_gives_the_same_markdown(sweeps, tab
                            "--orientnet-runs", str(sweeps / "orientnet"), "--brossard-runs", str(sweeps / "brossard"),
                            "--out", str(out)], cwd=REPO, env=env, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    # another process's numbers: equal to the last bits its floats may round differently (tolerant_compare)
     for name in ("table1.md", "table1.csv", "table1_heading_aligned.md", "building1/table1.md",
                  "building3/tuning.json"):
-        assert (out / name).read_text() == (table / name).read_text(), name
-    assert (table / "table1.md").read_text() in proc.stdout
+        assert text_mismatches((out / name).read_text(), (table / name).read_text()) == [], name
+    assert (out / "table1.md").read_text() in proc.stdout
     assert not (out / "cross_building.md").exists()
     diagnostics = json.loads((out / "orientnet_diagnostics.json").read_text())
     with_oracle = json.loads((table / "orientnet_diagnostics.json").read_text())
-    assert diagnostics == {b: {k: v for k, v in d.items() if k != "oracle_sigma_ekf"} for b, d in with_oracle.items()}
+    assert json_mismatches(diagnostics, {b: {k: v for k, v in d.items() if k != "oracle_sigma_ekf"}
+                                         for b, d in with_oracle.items()}, rtol=1e-6) == []
     assert "oracle" not in (out / "orientnet_diagnostics.md").read_text()
 
 
