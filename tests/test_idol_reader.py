@@ -196,7 +196,7 @@ def test_metadata_misses_a_file(folder):
     ({"3": {"subjectId": 1, "calibration": False}, "4": good()},
      "entry '3': missing keys: subjectID; misnamed keys: 'subjectId' (did you mean 'subjectID'?)"),
     ({"3": {**good(), "source": 7}, "4": good()}, "entry '3': source must be a string"),
-    ({"3": good(calibration=[5.0]), "4": good()}, "calibration must be false, true, null or [t_start, t_end]"),
+    ({"3": good(calibration=[5.0]), "4": good()}, "calibration must be \"start\", \"end\", \"none\", false, true, null or [t_start, t_end]"),
     ({"3": good(calibration=[5.0, 1.0]), "4": good()}, "t_start < t_end"),
 ])
 def test_metadata_bad_shape(folder, entries, fragment):

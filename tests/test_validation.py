@@ -298,7 +298,8 @@ def test_summary_collects_every_error_and_counts_the_rest(tmp_path):
     truncated.write_bytes(truncated.read_bytes()[:100])
     write_metadata(root / "building2" / "unknown", {"5": {"subjectID": 3, "calibration": False}})  # overlaps known
 
-    summary = summarize_root(root)
+    assert len(summarize_root(root).errors) == 2  # data=idol's default: the 1 s NaN run splits the file
+    summary = summarize_root(root, cfg=IdolReaderConfig(validation={"long_gap": "error"}))
     assert not summary.ok
     assert len(summary.errors) == 3
     assert summary.errors[0].startswith(str(bad_nan)) and "NaN/inf" in summary.errors[0]

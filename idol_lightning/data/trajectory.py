@@ -28,6 +28,17 @@ class TrajectoryMeta:
     has_calibration: bool = False
     # The recording this file is a piece of (metadata ``source``); None: the file is a whole recording.
     recording: Optional[str] = None
+    # Where the calibration rotations are when the metadata names only the end ("start" / "end").
+    calibration_at: Optional[str] = None
+    # The ground-truth world as read (IDOL reader): its tilt against gravity (deg), measured from
+    # ``world_tilt_source`` ("stencilAcc" or "iphoneAcc"), and whether orientation and position were
+    # rotated into a gravity-levelled world (``world_frame="levelled"``) or kept ("published").
+    world_tilt_deg: Optional[float] = None
+    world_tilt_source: Optional[str] = None
+    world_frame: str = "published"
+    # The frame the stored magnetometer was in ("body": as read; "world": rotated into the device
+    # frame by the phone's own orientation).
+    mag_frame: str = "body"
 
 
 @dataclass

@@ -9,7 +9,9 @@ Policy (:class:`ValidationConfig`): timestamps must be finite and strictly incre
 rate within ``rate_tolerance`` of ``rate_hz``; gaps and NaN/inf runs up to ``max_gap_repair_s`` are
 filled by linear interpolation in time (quaternions sign-aligned, then renormalised), longer ones
 either fail (``long_gap="error"``) or cut the recording into pieces (``"split"``); pieces shorter
-than ``min_length_s`` are dropped. Quaternions must be non-zero and within ``1 ± quat_norm_tolerance``
+than ``min_length_s`` are dropped. Rows whose timestamp exactly repeats the previous one fail
+(``repeated_timestamps="error"``) or are dropped with a note (``"drop"``, :func:`drop_repeated_timestamps`);
+a timestamp earlier than the previous one always fails (reordering rows would scramble the signals). Quaternions must be non-zero and within ``1 ± quat_norm_tolerance``
 of unit norm; they are renormalised.
 """
 from __future__ import annotations
@@ -32,6 +34,7 @@ ZERO_QUAT_NORM = 1e-6
 # Renormalising quaternions whose norm is off by more than this is reported as a repair.
 REPORTED_NORM_DEVIATION = 1e-3
 LONG_GAP_POLICIES = ("error", "split")
+REPEATED_TIMESTAMP_POLICIES = ("error", "drop")
 
 
 class DataError(ValueError):
@@ -53,10 +56,14 @@ class ValidationConfig:
     long_gap: str = "error"  # longer ones: "error" (reject the file) or "split" (cut it there)
     min_length_s: float = 1.0  # shorter recordings (or pieces after a split) are not kept
     quat_norm_tolerance: float = 0.1  # |q| must lie in 1 ± this; then it is renormalised
+    repeated_timestamps: str = "error"  # rows repeating the previous timestamp: "error" or "drop" them
 
     def __post_init__(self) -> None:
         if self.long_gap not in LONG_GAP_POLICIES:
             raise ValueError(f"long_gap must be one of {LONG_GAP_POLICIES}, got {self.long_gap!r}")
+        if self.repeated_timestamps not in REPEATED_TIMESTAMP_POLICIES:
+            raise ValueError(f"repeated_timestamps must be one of {REPEATED_TIMESTAMP_POLICIES}, "
+                             f"got {self.repeated_timestamps!r}")
         if self.rate_hz <= 0 or self.rate_tolerance <= 0 or self.max_gap_repair_s < 0:
             raise ValueError("rate_hz and rate_tolerance must be positive, max_gap_repair_s non-negative")
 
@@ -137,6 +144,25 @@ def check_timestamps(path: Path, t: np.ndarray, cfg: ValidationConfig) -> float:
         raise DataError(path, f"sample rate {rate:.3g} Hz is far from the expected {cfg.rate_hz:g} Hz "
                               f"(tolerance ±{100 * cfg.rate_tolerance:.0f}%)")
     return period
+
+
+def drop_repeated_timestamps(t: np.ndarray, cfg: ValidationConfig) -> tuple[np.ndarray, list[str]]:
+    """Rows to keep under ``cfg.repeated_timestamps``, and the note saying what was dropped.
+
+    With ``"drop"``, a row whose timestamp equals the previous row's exactly is dropped (the first
+    row of each run is kept); with ``"error"`` nothing is dropped here and :func:`check_timestamps`
+    rejects the file. Backward steps are never touched.
+    """
+    t = np.asarray(t, dtype=np.float64)
+    keep = np.ones(len(t), dtype=bool)
+    if cfg.repeated_timestamps != "drop" or len(t) < 2:
+        return keep, []
+    keep[1:] = np.diff(t) != 0
+    if keep.all():
+        return keep, []
+    first = int(np.flatnonzero(~keep)[0])
+    return keep, [f"dropped {int((~keep).sum())} rows whose timestamp repeats the previous row's "
+                  f"(first at file row {first}, t={t[first]:.6f} s)"]
 
 
 def check_quaternions(path: Path, name: str, q: np.ndarray, cfg: ValidationConfig,
