@@ -39,12 +39,17 @@ def test_validate_names_the_bad_file(tmp_path, capsys):
     assert _run(["simulate", "--preset", "tiny", "--out", str(root)]) == 0
     bad = root / "building2" / "known" / "0.feather"
     frame = pd.read_feather(bad)
-    frame.loc[100:400, "iphoneGyroX"] = np.nan  # 3 s of missing gyro: too long to repair
+    frame.loc[100:400, "iphoneGyroX"] = np.nan  # 3 s of missing gyro: data=idol's policy cuts it out
     frame.to_feather(bad)
     capsys.readouterr()
+    assert _run(["validate", str(root)]) == 0
+    out = capsys.readouterr().out.replace("\n", "")
+    assert "building2/known/0#0: cut out 301 samples" in out
+    frame.loc[500, "timestamp"] = frame.loc[498, "timestamp"]  # a sample out of time order: never repaired
+    frame.to_feather(bad)
     assert _run(["validate", str(root)]) != 0
     out = capsys.readouterr().out.replace("\n", "")
-    assert "building2/known/0.feather" in out and "iphoneGyro" in out and "3.01 s" in out
+    assert "building2/known/0.feather" in out and "not monotonic" in out and "row 500" in out
 
 
 def test_validate_missing_root_says_how_to_create_one(tmp_path, capsys):
