@@ -108,16 +108,18 @@ def write_metadata(folder: Path, entries: dict) -> Path:
     return path
 
 
-def write_idol_root(root: Path, layout: dict = DEFAULT_LAYOUT, n: int = 300, calibration: dict | None = None) -> Path:
+def write_idol_root(root: Path, layout: dict = DEFAULT_LAYOUT, n: int = 300, calibration: dict | None = None,
+                    **frame) -> Path:
     """Write a small IDOL root: one feather file per stem and a metadata.json per folder.
 
-    ``calibration``: stem → metadata ``calibration`` value (default ``False``).
+    ``calibration``: stem → metadata ``calibration`` value (default ``False``); ``frame``: keyword
+    arguments of :func:`idol_frame` for every file.
     """
     calibration = calibration or {}
     for seed, ((building, split), stems) in enumerate(layout.items()):
         folder = root / f"building{building}" / split
         for k, stem in enumerate(stems):
-            write_frame(folder / f"{stem}.feather", idol_frame(n=n, seed=10 * seed + k))
+            write_frame(folder / f"{stem}.feather", idol_frame(n=n, seed=10 * seed + k, **frame))
         write_metadata(folder, {stem: {L.SUBJECT_KEY: subject, L.CALIBRATION_KEY: calibration.get(stem, False)}
                                 for stem, subject in stems.items()})
     return root

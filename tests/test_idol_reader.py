@@ -4,8 +4,20 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
-from idol_fixture import T0, YAW_RATE, idol_frame, phone_orientation, write_frame, write_idol_root, write_metadata
+from idol_fixture import (
+    EARTH_FIELD,
+    T0,
+    TUMBLE,
+    YAW_RATE,
+    idol_frame,
+    phone_orientation,
+    tilt_quaternion,
+    write_frame,
+    write_idol_root,
+    write_metadata,
+)
 
+from idol_lightning.data import frame_checks
 from idol_lightning.data import idol_layout as L
 from idol_lightning.data.idol_reader import (
     IdolReaderConfig,
@@ -13,10 +25,12 @@ from idol_lightning.data.idol_reader import (
     read_idol_file,
     read_idol_root,
     read_metadata,
+    summarize_repairs,
+    trajectory_meta,
 )
 from idol_lightning.data.trajectory import TrajectoryMeta
 from idol_lightning.data.validation import DataError
-from idol_lightning.geometry import boxminus, from_rotmat, normalize, quat_mul, quat_rotate, to_rotmat
+from idol_lightning.geometry import boxminus, from_rotmat, normalize, quat_conj, quat_mul, quat_rotate, to_rotmat
 
 N = 300
 
@@ -272,3 +286,165 @@ def test_root_reading_stops_at_a_bad_file(tmp_path):
     with pytest.raises(DataError, match="missing columns: iphoneAccX") as info:
         read_idol_root(root)
     assert str(info.value).startswith(str(bad))
+
+
+# --- the published files (Zenodo record 4484093; docs/data.md "Assumptions about the real files") ----
+
+@pytest.mark.parametrize(("value", "parsed"), [("start", "start"), ("end", "end"), ("none", False), ("End", "end")])
+def test_published_calibration_strings(folder, value, parsed):
+    write_metadata(folder, {"3": good(1, value), "4": good(2)})
+    assert read_metadata(folder)["3"]["calibration"] == parsed
+
+
+def test_unknown_calibration_string_names_the_forms(folder):
+    metadata_error(folder, {"3": good(calibration="middle"), "4": good()}, "entry '3'", '"start", "end", "none"')
+
+
+@pytest.mark.parametrize(("side", "span"), [("start", (0.0, 1.0)), ("end", (1.99, 2.99))])
+def test_calibration_at_start_or_end_spans_the_configured_seconds(tmp_path, side, span):
+    root = write_idol_root(tmp_path / "root", calibration={"2": side})
+    cfg = IdolReaderConfig(calibration_span_s=1.0)
+    tr, = [t for t in read_idol_root(root, splits=["known"], buildings=[1], cfg=cfg)]
+    assert tr.meta.has_calibration and tr.meta.calibration_at == side
+    np.testing.assert_allclose(np.array(tr.meta.calibration) - T0, span, atol=1e-6)
+    trimmed, = read_idol_root(root, splits=["known"], buildings=[1],
+                              cfg=IdolReaderConfig(calibration_span_s=1.0, trim_calibration=True))
+    assert len(trimmed) == pytest.approx(N - 100, abs=1)
+    default, = read_idol_root(root, splits=["known"], buildings=[1])  # 60 s: longer than the file, all of it
+    np.testing.assert_allclose(np.array(default.meta.calibration) - T0, (0.0, 2.99), atol=1e-6)
+
+
+def test_shuffled_columns_and_level_0_are_read_by_name(tmp_path, caplog):
+    frame = idol_frame(N)
+    columns = list(frame.columns)
+    np.random.default_rng(1).shuffle(columns)
+    shuffled = frame[columns].assign(level_0=np.arange(N))
+    path = write_frame(tmp_path / "building1" / "known" / "2.feather", shuffled)
+    tr, = read_idol_file(path)
+    reference, = read_idol_file(write_frame(tmp_path / "plain.feather", frame))
+    for name in ("t", "acc", "gyr", "mag", "q_gt", "p_gt", "q_api"):
+        np.testing.assert_array_equal(getattr(tr, name), getattr(reference, name))
+    assert tr.repairs == ["ignored columns not in the IDOL layout: level_0"]
+    assert summarize_repairs([tr]) == ["ignored columns outside the IDOL layout in 1 files (level_0)"]
+
+
+def fifteen_second_gap(frame):
+    frame = frame.copy()
+    frame.loc[150:, L.TIMESTAMP] += 15.0
+    return frame
+
+
+def test_a_15_s_gap_splits_the_file_by_default(tmp_path, caplog):
+    root = write_idol_root(tmp_path / "root")
+    path = root / "building1" / "known" / "2.feather"
+    write_frame(path, fifteen_second_gap(idol_frame(N)))
+    with caplog.at_level("INFO", logger="idol_lightning.data.idol_reader"):
+        parts = read_idol_root(root, buildings=[1], splits=["known"])
+    assert [tr.meta.name for tr in parts] == ["building1/known/2#0", "building1/known/2#1"]
+    assert [len(tr) for tr in parts] == [150, 150]
+    assert any(r.startswith("split at a 15.010 s gap") for r in parts[0].repairs)
+    summary = [r.getMessage() for r in caplog.records if "split at long gaps" in r.getMessage()]
+    assert summary == [f"{root}: split at long gaps in 1 files (1 gaps, longest 15.0 s)"]
+    with pytest.raises(DataError, match="gap of 15.010 s") as info:
+        read_idol_file(path, cfg=IdolReaderConfig(validation={"long_gap": "error"}))
+    assert str(info.value).startswith(str(path))
+
+
+def test_repeated_timestamps_are_dropped_out_of_order_ones_fail(tmp_path):
+    frame = idol_frame(N)
+    repeated = pd.concat([frame, frame.iloc[[40, 41, 200]]]).sort_index(kind="stable").reset_index(drop=True)
+    path = write_frame(tmp_path / "dup.feather", repeated)
+    tr, = read_idol_file(path)
+    assert len(tr) == N and np.all(np.diff(tr.t) > 0)
+    assert tr.repairs == [f"dropped 3 rows whose timestamp repeats the previous row's (first at file row 41, "
+                          f"t={T0 + 0.40:.6f} s)"]
+    assert summarize_repairs([tr]) == ["dropped repeated timestamps in 1 files (3 rows)"]
+    with pytest.raises(DataError, match="duplicated timestamps"):
+        read_idol_file(path, cfg=IdolReaderConfig(validation={"repeated_timestamps": "error"}))
+    backward = frame.copy()
+    backward.loc[100, L.TIMESTAMP] = backward.loc[98, L.TIMESTAMP]
+    bad = write_frame(tmp_path / "backward.feather", backward)
+    with pytest.raises(DataError, match="not monotonic") as info:
+        read_idol_file(bad)
+    assert str(info.value).startswith(str(bad))
+
+
+@pytest.mark.parametrize("stencil", [True, False])
+def test_tilted_world_is_measured_and_levelled_on_request(tmp_path, stencil):
+    frame = idol_frame(2000, rate=TUMBLE, tilt=tilt_quaternion(3.0))
+    if not stencil:
+        frame = frame.drop(columns=L.RIG_ACC + L.RIG_GYR)
+    path = write_frame(tmp_path / "tilted.feather", frame)
+    tr, = read_idol_file(path)
+    assert tr.meta.world_tilt_deg == pytest.approx(3.0, abs=0.05)
+    assert tr.meta.world_tilt_source == ("stencilAcc" if stencil else "iphoneAcc")
+    assert tr.meta.world_frame == "published"
+    up = quat_rotate(tr.q_gt, tr.acc).mean(axis=0)
+    assert np.degrees(np.arctan2(np.hypot(up[0], up[1]), up[2])) == pytest.approx(3.0, abs=0.05)
+    level, = read_idol_file(path, cfg=IdolReaderConfig(level_world=True))
+    assert level.meta.world_frame == "levelled" and level.meta.world_tilt_deg == tr.meta.world_tilt_deg
+    up = quat_rotate(level.q_gt, level.acc).mean(axis=0)
+    assert np.degrees(np.arctan2(np.hypot(up[0], up[1]), up[2])) < 0.05
+    assert np.abs(level.p_gt[:, 2]).max() < 0.01  # the fixture walks on the level floor
+    assert np.abs(tr.p_gt[:, 2]).max() > 0.02
+
+
+def test_magnetometer_frame_is_decided_from_the_data(tmp_path):
+    body = write_frame(tmp_path / "body.feather", idol_frame(3000, rate=TUMBLE))
+    world = write_frame(tmp_path / "world.feather", idol_frame(3000, rate=TUMBLE, mag_frame="world"))
+    tr_body, = read_idol_file(body)
+    tr_world, = read_idol_file(world)
+    test = frame_checks.magnetometer_frame(tr_body.t, tr_body.gyr, tr_body.mag)
+    assert test.verdict == "body" and test.explained > 0.9
+    assert test.turning_field_uT == pytest.approx(np.linalg.norm(EARTH_FIELD), rel=0.5)
+    assert frame_checks.magnetometer_frame(tr_world.t, tr_world.gyr, tr_world.mag).verdict == "world"
+    # Read as world-frame, the readings are rotated into the phone frame by iphoneOrient: body again.
+    rotated, = read_idol_file(world, cfg=IdolReaderConfig(mag_frame="world"))
+    assert rotated.meta.mag_frame == "world"
+    assert frame_checks.magnetometer_frame(rotated.t, rotated.gyr, rotated.mag).verdict == "body"
+    field_body = quat_rotate(quat_conj(rotated.q_gt), np.tile(EARTH_FIELD, (len(rotated), 1)))
+    assert np.abs(rotated.mag - field_body).max() < 3.0  # µT: the fixture's noise
+
+
+@pytest.mark.parametrize("transpose", [False, True])
+def test_extrinsic_direction_is_decided_from_the_data(tmp_path, transpose):
+    R = L.R_STENCIL_PHONE
+    u, _, vt = np.linalg.svd(R)
+    R = u @ vt
+    written = R.T if transpose else R
+    path = write_frame(tmp_path / "tumble.feather", idol_frame(3000, rate=TUMBLE, extrinsic=written))
+    tr, = read_idol_file(path)  # read with the configured (idol) extrinsic
+    q_ext = IdolReaderConfig().extrinsic_quaternion()
+    rig = quat_mul(tr.q_gt, np.broadcast_to(quat_conj(q_ext), tr.q_gt.shape).copy())
+    fit = frame_checks.body_rotation_fit(*frame_checks.rate_pairs(tr.t, rig, tr.gyr))
+    assert fit.residual_deg < 1.0
+    right, wrong = (R.T, R) if transpose else (R, R.T)
+    assert fit.angle_to(right) < 0.1 and fit.angle_to(wrong) > 0.6
+
+
+def test_nothing_assumes_iphone_orients_heading(tmp_path):
+    try:
+        from idol_lightning.methods.orientation.sources import ApiOrientation
+    except ImportError:  # before the move to methods/
+        from idol_lightning.orientation_sources import ApiOrientation
+    outputs = []
+    for api_yaw in (np.radians(-105.0), 0.7):
+        path = write_frame(tmp_path / f"{api_yaw:.2f}.feather", idol_frame(1000, rate=TUMBLE, api_yaw=api_yaw))
+        tr, = read_idol_file(path)
+        psi, spread = frame_checks.heading_offset_deg(tr.q_api, tr.q_gt)
+        assert psi == pytest.approx(-np.degrees(api_yaw), abs=0.5) and spread < 1.0
+        outputs.append(ApiOrientation(align_s=5.0)(tr))
+        assert angle(outputs[-1], tr.q_gt).max() < np.radians(1.0)
+    assert angle(outputs[0], outputs[1]).max() < 1e-6
+
+
+def test_the_world_frame_used_reaches_the_datamodule(tmp_path):
+    from idol_lightning.data.datamodule import OrientationDataModule
+
+    root = write_idol_root(tmp_path / "root", layout={(1, "train"): {"0": 1, "1": 2, "2": 1}, (1, "known"): {"3": 1}},
+                           tilt=tilt_quaternion(2.0))
+    dm = OrientationDataModule(root=str(root), reader={"level_world": True}, window=50, stride=50, batch_size=2)
+    dm.setup("fit")
+    assert dm.hparams.reader["level_world"] is True
+    assert {t.meta.world_frame for t in dm.fit_trajectories + dm.test_trajectories} == {"levelled"}
+    assert all(t.meta.world_tilt_deg == pytest.approx(2.0, abs=0.1) for t in dm.fit_trajectories)

@@ -1,5 +1,5 @@
-"""``idol-data``: simulate an IDOL-layout dataset, validate a root, or draw the simulator's realism
-figures (:data:`DATA_HELP` is the command's ``--help``)."""
+"""``idol-data``: simulate an IDOL-layout dataset, validate or check a root, or draw the simulator's
+realism figures (:data:`DATA_HELP` is the command's ``--help``)."""
 from __future__ import annotations
 
 import argparse
@@ -15,14 +15,16 @@ from idol_lightning.cli.console import run_command
 console = Console()
 
 DATA_HELP = """\
-Datasets in the IDOL layout (docs/data.md): write a simulated one, check a root before training
-on it, or draw the simulator's realism figures.
+Datasets in the IDOL layout (docs/data.md): write a simulated one, validate a root before training
+on it, check a download's frames and units, or draw the simulator's realism figures.
 
 examples:
   idol-data simulate --preset mini --out data/sim-mini-seed0 --seed 0
   idol-data simulate --preset mini --out data/sim-mini-seed0-phones_unseen --phones unseen
   idol-data validate data/sim-mini-seed0
   idol-data validate data/broad --dataset broad
+  idol-data check /path/to/idol
+  idol-data check /path/to/tyrex_nexus5 --reader extrinsic=identity
   idol-data realism --root data/sim-mini-seed0 --out docs/figures
 """
 
@@ -52,6 +54,37 @@ def _validate(args: argparse.Namespace) -> int:
     summary = summarize_root(args.root, dataset=args.dataset)
     print_summary(summary, console=console)
     return 1 if summary.errors else 0
+
+
+def _reader_overrides(pairs: list[str]) -> dict:
+    """``KEY=VALUE`` pairs (YAML values; ``validation.long_gap=error`` nests) → reader options."""
+    import yaml
+
+    options: dict = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--reader takes KEY=VALUE (e.g. extrinsic=identity), got {pair!r}")
+        *parents, leaf = key.removeprefix("data.reader.").split(".")
+        target = options
+        for parent in parents:
+            target = target.setdefault(parent, {})
+        target[leaf] = yaml.safe_load(value)
+    return options
+
+
+def _check(args: argparse.Namespace) -> int:
+    from idol_lightning.data.download_check import check_root, print_report
+    from idol_lightning.data.idol_reader import IdolReaderConfig
+
+    try:
+        cfg = IdolReaderConfig(**_reader_overrides(args.reader))
+    except (TypeError, ValueError) as err:
+        console.print(f"[red]bad --reader option:[/red] {err}", highlight=False)
+        return 2
+    report = check_root(args.root, dataset=args.dataset, cfg=cfg)
+    print_report(report, console=console)
+    return 0 if report.ok else 2
 
 
 def _realism(args: argparse.Namespace) -> int:
@@ -102,6 +135,19 @@ def build_parser() -> argparse.ArgumentParser:
     val.add_argument("root", type=Path, help="the dataset root (IDOL layout, or a BROAD folder with --dataset broad)")
     val.add_argument("--dataset", choices=["idol", "broad"], default="idol", help="the layout (default idol)")
     val.set_defaults(func=_validate)
+    chk = sub.add_parser("check", help="check a download's frames and units before training on it",
+                         description="Read every file of a root as data=idol would and report, per building/"
+                                     "split: files, hours, subjects, gaps split, the ground-truth world's tilt, "
+                                     "the magnetometer's frame, the extrinsic fit (R vs R^T), iphoneOrient's "
+                                     "heading offset and gravity after the accelerometer conversion; then the "
+                                     "data.reader overrides it recommends (docs/data.md). Exit status 0 when the "
+                                     "data are usable, 2 with one line per blocking problem.")
+    chk.add_argument("root", type=Path, help="the dataset root (IDOL layout, or a BROAD folder with --dataset broad)")
+    chk.add_argument("--dataset", choices=["idol", "broad"], default="idol", help="the layout (default idol)")
+    chk.add_argument("--reader", action="append", default=[], metavar="KEY=VALUE",
+                     help="a data.reader option to check with, e.g. extrinsic=identity, mag_frame=world, "
+                          "validation.long_gap=error (repeatable)")
+    chk.set_defaults(func=_check)
     rea = sub.add_parser("realism", help="floor plans, magnetic distortion and API error of a simulated root",
                          description="Draw the simulator's realism figures and write realism.json (the "
                                      "README's simulator numbers).")

@@ -66,9 +66,10 @@ CALIBRATION_SIDES = ("start", "end")
 #: timestamps are dropped; anything not given keeps :class:`ValidationConfig`'s default.
 IDOL_VALIDATION = {"long_gap": "split", "repeated_timestamps": "drop"}
 MAG_FRAMES = ("body", "world")
-# Notes that read_idol_root sums up in one log line each (the start of the note).
-_SUMMED_NOTES = {"split at a": "split at long gaps", "dropped ": "dropped repeated timestamps",
-                 "ignored columns": "ignored columns outside the IDOL layout"}
+# Notes that read_idol_root sums up in one log line each (a pattern matching the note's start).
+_SUMMED_NOTES = {r"split at a ([0-9.]+) s gap": "split at long gaps",
+                 r"dropped (\d+) rows whose timestamp": "dropped repeated timestamps",
+                 r"ignored columns not in the IDOL layout: (.*)": "ignored columns outside the IDOL layout"}
 
 
 @dataclass
@@ -344,24 +345,22 @@ def read_idol_file(path: Path, meta: Optional[TrajectoryMeta] = None,
 def summarize_repairs(trajectories: Iterable[Trajectory]) -> list[str]:
     """One line per kind of repair a real download needs (long gaps split, repeated timestamps
     dropped, unknown columns ignored): how many files, and what."""
-    by_kind: dict[str, dict[Path, list[str]]] = {}
+    found: dict[str, dict[Path, set[str]]] = {}  # kind → file → the matched values
     for tr in trajectories:
         for note in tr.repairs:
-            for prefix, kind in _SUMMED_NOTES.items():
-                if note.startswith(prefix):
-                    notes = by_kind.setdefault(kind, {}).setdefault(tr.meta.source, [])
-                    if note not in notes:
-                        notes.append(note)
+            for pattern, kind in _SUMMED_NOTES.items():
+                match = re.match(pattern, note)
+                if match:
+                    found.setdefault(kind, {}).setdefault(tr.meta.source, set()).add(match[1])
     lines = []
-    for kind, files in by_kind.items():
-        notes = [n for ns in files.values() for n in ns]
+    for kind, files in found.items():
+        values = [v for vs in files.values() for v in vs]
         if kind == "split at long gaps":
-            longest = max(float(re.search(r"a ([0-9.]+) s gap", n)[1]) for n in notes)
-            detail = f"{len(notes)} gaps, longest {longest:.1f} s"
+            detail = f"{len(values)} gaps, longest {max(map(float, values)):.1f} s"
         elif kind == "dropped repeated timestamps":
-            detail = f"{sum(int(n.split()[1]) for n in notes)} rows"
+            detail = f"{sum(map(int, values))} rows"
         else:
-            detail = ", ".join(sorted({c for n in notes for c in n.split(": ", 1)[1].split(", ")}))
+            detail = ", ".join(sorted({c for v in values for c in v.split(", ")}))
         lines.append(f"{kind} in {len(files)} files ({detail})")
     return lines
 
