@@ -26,7 +26,6 @@ from idol_lightning.data.idol_reader import (
     read_idol_root,
     read_metadata,
     summarize_repairs,
-    trajectory_meta,
 )
 from idol_lightning.data.trajectory import TrajectoryMeta
 from idol_lightning.data.validation import DataError

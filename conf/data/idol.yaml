@@ -7,3 +7,11 @@ defaults:
   - _self_
 root: null
 simulate: null
+reader:              # merged over sim.yaml's reader (docs/data.md, "Assumptions about the real files")
+  calibration_span_s: 60.0  # s: metadata "start"/"end" = calibration rotations in the first/last this many s
+  level_world: false        # true: rotate orient/processedPos into the gravity-levelled world (the published,
+                            # slightly tilted frame is the paper's); each trajectory's tilt is measured either way
+  mag_frame: body           # body: iphoneMag in the phone frame | world: in iphoneOrient's world (rotated back)
+  validation:
+    long_gap: split         # a long gap (up to 15.8 s in the real files) cuts the file into pieces
+    repeated_timestamps: drop
