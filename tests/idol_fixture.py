@@ -123,3 +123,34 @@ def write_idol_root(root: Path, layout: dict = DEFAULT_LAYOUT, n: int = 300, cal
         write_metadata(folder, {stem: {L.SUBJECT_KEY: subject, L.CALIBRATION_KEY: calibration.get(stem, False)}
                                 for stem, subject in stems.items()})
     return root
+
+
+def write_published_root(root: Path, mag_frame: str = "body", n: int = 3000) -> Path:
+    """A root with every case of the published description (docs/data.md): calibration given as
+    ``"start"`` / ``"end"`` / ``"none"``, shuffled columns with an extra ``level_0``, a 15 s gap,
+    exactly repeated timestamps, a world tilted by 0.5–4°, ``iphoneOrient`` 105° off in heading in
+    building 2 and the phone tumbling (30 s files). ``mag_frame="world"``: the magnetometer variant
+    expressed in ``iphoneOrient``'s world."""
+    root = Path(root)
+    layout = {(1, "train"): {"0": 1, "1": 2, "2": 1}, (1, "known"): {"3": 1}, (1, "unknown"): {"4": 7},
+              (2, "known"): {"5": 3, "6": 4}, (2, "unknown"): {"7": 8}}
+    calibration = {"0": "start", "1": "end", "2": "none", "5": "start"}
+    rng = np.random.default_rng(0)
+    for seed, ((building, split), stems) in enumerate(layout.items()):
+        folder = root / f"building{building}" / split
+        for k, stem in enumerate(stems):
+            frame = idol_frame(n=n, seed=10 * seed + k, rate=TUMBLE, mag_frame=mag_frame,
+                               tilt=tilt_quaternion(rng.uniform(0.5, 4.0), rng.uniform(0, 360)),
+                               api_yaw=np.radians(-105.0) if building == 2 else API_YAW_OFFSET)
+            if stem == "1":  # columns in another order, and the index column pandas leaves behind
+                columns = list(frame.columns)
+                rng.shuffle(columns)
+                frame = frame[columns].assign(level_0=np.arange(n))
+            if stem == "3":
+                frame.loc[n // 2:, L.TIMESTAMP] += 15.0
+            if stem == "5":
+                frame = pd.concat([frame, frame.iloc[[100, 2000]]]).sort_index(kind="stable")
+            write_frame(folder / f"{stem}.feather", frame)
+        write_metadata(folder, {stem: {L.SUBJECT_KEY: subject, L.CALIBRATION_KEY: calibration.get(stem, False)}
+                                for stem, subject in stems.items()})
+    return root

@@ -286,10 +286,10 @@ def _judge(report: CheckReport) -> None:
     if report.dataset == "idol" and tilt > LEVEL_ADVICE_DEG and not cfg.level_world:
         report.recommendations.append(f"data.reader.level_world=true (optional: the world is tilted {tilt:.1f}° on "
                                       f"median; the published frame is the paper's)")
-    repaired = [line for g in report.groups for line in g.repairs]
+    repaired = [g.name for g in report.groups if g.repairs]
     if repaired:
-        report.notes.append(f"the reader repaired {len(repaired)} kinds of defect per folder (see the table); "
-                            f"data=idol's policy (data.reader.validation) does this at training too")
+        report.notes.append(f"the reader repaired files in {len(repaired)} folders (the lines under the table); "
+                            f"training with data=idol repairs them the same way (data.reader.validation)")
 
 
 def check_root(root: Path, dataset: str = "idol", cfg: Optional[IdolReaderConfig] = None) -> CheckReport:
@@ -312,6 +312,12 @@ def _f(x: float, digits: int = 1) -> str:
 def print_report(report: CheckReport, console: Optional[Console] = None) -> None:
     """The tables, then the recommended overrides and the blocking problems."""
     console = console or Console()
+    if report.groups:
+        _print_table(report, console)
+    _print_lines(report, console)
+
+
+def _print_table(report: CheckReport, console: Console) -> None:
     table = Table(title=f"{report.root} ({report.dataset})")
     for header in ("folder", "files", "hours", "subjects", "pieces", "tilt° med/max", "mag frame b/w/?",
                    "extrinsic fit°", "iphoneOrient heading°", "gravity up m/s²"):
@@ -347,6 +353,9 @@ def print_report(report: CheckReport, console: Optional[Console] = None) -> None
         console.print(f"extrinsic (all folders, {report.extrinsic.spans} spans of 0.1 s, residual "
                       f"{report.extrinsic.residual_deg:.2f}° rms): the fit is {angles} from the candidates",
                       highlight=False, soft_wrap=True)
+
+
+def _print_lines(report: CheckReport, console: Console) -> None:
     for note in report.notes:
         console.print(f"note: {escape(note)}", highlight=False, soft_wrap=True)
     for rec in report.recommendations:
