@@ -1,7 +1,8 @@
 """The IDOL dataset's file layout and column conventions (docs/data.md), shared by reader and simulator.
 
 Layout: ``building{1,2,3}/{train,known,unknown}/<N>.feather`` with a ``metadata.json`` per subset
-folder mapping each file stem to ``{"subjectID": int, "calibration": bool | [t_start, t_end]}``.
+folder mapping each file stem to ``{"subjectID": int, "calibration": "start" | "end" | "none" | bool | null |
+[t_start, t_end]}`` (the strings are the published form; docs/data.md).
 Only building 1 has ``train/``.
 """
 from __future__ import annotations
