@@ -37,11 +37,9 @@ def check_backend(backend: str) -> str:
     return backend
 
 
-def _session(module: nn.Module, args: tuple, inputs: list[str], outputs: list[str],
-             dynamic_axes: dict[str, dict[int, str]]):
-    """``module`` exported to ONNX and loaded into a one-thread ONNX Runtime session."""
-    import onnxruntime
-
+def export_onnx(module: nn.Module, args: tuple, inputs: list[str], outputs: list[str],
+                dynamic_axes: dict[str, dict[int, str]]) -> bytes:
+    """``module`` exported to an ONNX model (bytes) by the TorchScript-based exporter (module docstring)."""
     buffer = io.BytesIO()
     with warnings.catch_warnings():
         # The exporter's deprecation notice, and its tracer's notes on the LSTM's shape checks
@@ -49,9 +47,16 @@ def _session(module: nn.Module, args: tuple, inputs: list[str], outputs: list[st
         warnings.simplefilter("ignore")
         torch.onnx.export(module.eval(), args, buffer, dynamo=False, input_names=inputs, output_names=outputs,
                           dynamic_axes=dynamic_axes)
+    return buffer.getvalue()
+
+
+def load_session(model: bytes | str):
+    """A one-thread CPU ONNX Runtime session of ``model`` (ONNX bytes, or the path of an ``.onnx`` file)."""
+    import onnxruntime
+
     options = onnxruntime.SessionOptions()
     options.intra_op_num_threads = options.inter_op_num_threads = 1
-    return onnxruntime.InferenceSession(buffer.getvalue(), options, providers=["CPUExecutionProvider"])
+    return onnxruntime.InferenceSession(model, options, providers=["CPUExecutionProvider"])
 
 
 class _OrientNetGraph(nn.Module):
@@ -68,16 +73,26 @@ class _OrientNetGraph(nn.Module):
 
 class OnnxOrientNet:
     """OrientNet at batch 1 in ONNX Runtime: :meth:`__call__` is
-    :meth:`~idol_lightning.inference.OrientationPredictor.network` for one input."""
+    :meth:`~idol_lightning.inference.OrientationPredictor.network` for one input. ``model``: the
+    exported ONNX bytes (``idol-export`` writes them to a file)."""
 
     def __init__(self, net: OrientNet) -> None:
         lstm = net.lstm
         self.state_shape = (lstm.num_layers, 1, lstm.hidden_size)
         zeros = torch.zeros(self.state_shape)
         example = torch.zeros(1, 100, 9)  # OrientNet drops the magnetometer columns itself when told to
-        self.session = _session(_OrientNetGraph(net), (example, zeros, zeros), ["x", "h", "c"],
-                                ["q", "cov", "h_out", "c_out"], {"x": {1: "time"}, "q": {1: "time"},
-                                                                 "cov": {1: "time"}})
+        self.model = export_onnx(_OrientNetGraph(net), (example, zeros, zeros), ["x", "h", "c"],
+                                 ["q", "cov", "h_out", "c_out"], {"x": {1: "time"}, "q": {1: "time"},
+                                                                  "cov": {1: "time"}})
+        self.session = load_session(self.model)
+
+    @classmethod
+    def load(cls, path: str) -> "OnnxOrientNet":
+        """From an ``.onnx`` file this class exported (``model``); the LSTM state's shape from its ``h`` input."""
+        self = cls.__new__(cls)
+        self.model, self.session = None, load_session(str(path))
+        self.state_shape = tuple(next(i for i in self.session.get_inputs() if i.name == "h").shape)
+        return self
 
     def __call__(self, inputs: np.ndarray, state: Optional[LstmState] = None):
         """``inputs (N, 9)`` float32 → ``q (1, N, 4)``, ``Σ (1, N, 3, 3)`` rad² (float64 tensors) and
@@ -103,8 +118,20 @@ class OnnxRelativePositions:
 
     def __init__(self, net: nn.Module, inputs: int = 6) -> None:
         axes = {0: "batch", 1: "time"}
-        self.session = _session(_RelativePositionsGraph(net), (torch.zeros(2, 100, inputs), torch.zeros(2, 100)),
-                                ["x", "dt"], ["relative"], {"x": axes, "dt": axes, "relative": axes})
+        self.model = export_onnx(_RelativePositionsGraph(net), (torch.zeros(2, 100, inputs), torch.zeros(2, 100)),
+                                 ["x", "dt"], ["relative"], {"x": axes, "dt": axes, "relative": axes})
+        self.session = load_session(self.model)
+
+    @classmethod
+    def load(cls, path: str) -> "OnnxRelativePositions":
+        """From an ``.onnx`` file this class exported (``model``)."""
+        self = cls.__new__(cls)
+        self.model, self.session = None, load_session(str(path))
+        return self
+
+    def relative_positions(self, x: torch.Tensor, dt: torch.Tensor) -> torch.Tensor:
+        """:meth:`__call__`, under the position nets' method name (for the window chaining)."""
+        return self(x, dt)
 
     def __call__(self, x: torch.Tensor, dt: torch.Tensor) -> torch.Tensor:
         out, = self.session.run(None, {"x": np.ascontiguousarray(x.numpy(), np.float32),
