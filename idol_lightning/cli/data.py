@@ -24,6 +24,7 @@ examples:
   idol-data validate data/sim-mini-seed0
   idol-data validate data/broad --dataset broad
   idol-data realism --root data/sim-mini-seed0 --out docs/figures
+  idol-data import walk.zip --out data/my-walks --building 1 --split known
 """
 
 
@@ -72,6 +73,21 @@ def _realism(args: argparse.Namespace) -> int:
     return 0
 
 
+def _import(args: argparse.Namespace) -> int:
+    from idol_lightning.data.importers import ColumnMapping, SensorLoggerOptions
+    from idol_lightning.data.importers.idol_writer import import_recordings
+
+    options = SensorLoggerOptions(args.platform, None if args.standardised is None else args.standardised == "true")
+    mapping = ColumnMapping.from_file(args.mapping) if args.mapping else None
+    for path, traj, missing in import_recordings(args.sources, args.out, args.building, args.split, args.subject,
+                                                 fmt=args.format, mapping=mapping, options=options):
+        console.print(f"{path}: {traj.duration:.1f} s at 100 Hz"
+                      + (f"; no {', '.join(missing)} (written as NaN)" if missing else ""), highlight=False)
+        if "ground-truth orientation" in missing:
+            console.print("  usable by idol-predict, not for training (no ground truth)", highlight=False)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="idol-data", description=DATA_HELP,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -102,6 +118,20 @@ def build_parser() -> argparse.ArgumentParser:
     val.add_argument("root", type=Path, help="the dataset root (IDOL layout, or a BROAD folder with --dataset broad)")
     val.add_argument("--dataset", choices=["idol", "broad"], default="idol", help="the layout (default idol)")
     val.set_defaults(func=_validate)
+    imp = sub.add_parser("import", help="phone recordings (Sensor Logger, CSV/feather tables) into the IDOL layout",
+                         description="Read phone recordings (a Sensor Logger zip or folder, a CSV/feather table "
+                                     "with a column mapping; docs/own_recordings.md), resample them to 100 Hz, "
+                                     "check them as the IDOL reader does and write them to OUT/building<b>/<split>/.")
+    imp.add_argument("sources", type=Path, nargs="+", help="recordings")
+    imp.add_argument("--out", type=Path, required=True, metavar="ROOT", help="the IDOL root to write into")
+    imp.add_argument("--format", choices=["auto", "sensor_logger", "table"], default="auto")
+    imp.add_argument("--mapping", type=Path, metavar="FILE", help="a table's column mapping (JSON or YAML)")
+    imp.add_argument("--platform", choices=["ios", "android"], help="Sensor Logger: default from Metadata.csv")
+    imp.add_argument("--standardised", choices=["true", "false"], help="Sensor Logger: default from Metadata.csv")
+    imp.add_argument("--building", type=int, choices=[1, 2, 3], default=1, help="default 1")
+    imp.add_argument("--split", choices=["train", "known", "unknown"], default="known", help="default known")
+    imp.add_argument("--subject", type=int, default=0, help="metadata subjectID (default 0)")
+    imp.set_defaults(func=_import)
     rea = sub.add_parser("realism", help="floor plans, magnetic distortion and API error of a simulated root",
                          description="Draw the simulator's realism figures and write realism.json (the "
                                      "README's simulator numbers).")

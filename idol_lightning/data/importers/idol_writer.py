@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import re
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 import pandas as pd
@@ -69,3 +70,20 @@ def write_idol_file(root: Path, traj: Trajectory, building: int, split: str, ste
     entries[stem] = {L.SUBJECT_KEY: int(subject), L.CALIBRATION_KEY: False}
     meta_path.write_text(json.dumps(entries, indent=1) + "\n")
     return path
+
+
+def import_recordings(sources: Sequence[Path], root: Path, building: int = 1, split: str = "known",
+                      subject: int = 0, **read_options) -> list[tuple[Path, Trajectory, list[str]]]:
+    """Read every recording of ``sources`` (:func:`~idol_lightning.data.importers.read_recording`
+    with ``read_options``) and write it under ``root`` (:func:`write_idol_file`; pieces of a split
+    recording get ``_<k>`` stems). Returns ``(written file, trajectory, missing signals)`` per file."""
+    from idol_lightning.data.importers import read_recording
+
+    written = []
+    for source in map(Path, sources):
+        pieces = read_recording(source, **read_options)
+        for k, traj in enumerate(pieces):
+            stem = stem_for(source.stem if source.is_file() else source.name) + (f"_{k}" if len(pieces) > 1 else "")
+            path = write_idol_file(root, traj, building, split, stem, subject)
+            written.append((path, traj, missing_signals(traj)))
+    return written
