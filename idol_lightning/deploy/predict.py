@@ -140,7 +140,8 @@ def load_model(run: Optional[Path] = None, checkpoints: Sequence[Path] = (), exp
             raise FileNotFoundError(f"{run / 'config.yaml'}: not found; a run folder is what train.py writes "
                                     f"(outputs/train/runs/<run>)")
         cfg = OmegaConf.load(run / "config.yaml")
-        reader = OmegaConf.to_container(OmegaConf.select(cfg, "data.reader") or {}, resolve=True)
+        node = OmegaConf.select(cfg, "data.reader")
+        reader = OmegaConf.to_container(node, resolve=True) if node is not None else {}
         kind, checkpoint = runs.task_kind(run, cfg), runs.best_checkpoint(run)
         target = str(OmegaConf.select(cfg, "task._target_"))
         if kind == runs.BROSSARD:
