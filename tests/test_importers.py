@@ -7,8 +7,10 @@ import numpy as np
 import pandas as pd
 import pytest
 from rich.console import Console
+from scipy.spatial.transform import Rotation
 
 import phone_fixture as P
+from idol_lightning import geometry as G
 from idol_lightning.cli import data as data_cli
 from idol_lightning.data.idol_reader import read_idol_root
 from idol_lightning.data.importers import ColumnMapping, SensorLoggerOptions, read_recording
@@ -25,13 +27,10 @@ def _check_known_motion(traj, seconds=30.0):
     assert traj.rate == pytest.approx(100.0, rel=1e-3) and traj.duration == pytest.approx(seconds, abs=0.05)
     np.testing.assert_allclose(traj.acc, np.tile([0.0, P.G, 0.0], (len(traj), 1)), atol=1e-6)
     np.testing.assert_allclose(traj.gyr, np.tile([0.0, P.YAW_RATE, 0.0], (len(traj), 1)), atol=1e-6)
-    want = P.motion(traj.t - traj.t[0] + 0.0)
     # the phone's orientation maps the specific force onto +z of the world
-    from scipy.spatial.transform import Rotation
-
     up = Rotation.from_quat(traj.q_api[:, [1, 2, 3, 0]]).apply(traj.acc)
     np.testing.assert_allclose(up, np.tile([0.0, 0.0, P.G], (len(traj), 1)), atol=1e-5)
-    assert np.isfinite(traj.mag).all() and want["mag"].shape == traj.mag.shape
+    assert np.isfinite(traj.mag).all()
 
 
 @pytest.mark.parametrize("platform, standardised", [("ios", False), ("android", False), ("ios", True)])
@@ -72,17 +71,11 @@ def test_import_writes_the_idol_layout_read_back_by_the_reader(tmp_path, capsys)
     (traj,) = read_idol_root(root)
     assert traj.meta.name == "building2/unknown/walk"
     np.testing.assert_allclose(traj.acc, np.tile([0.0, P.G, 0.0], (len(traj), 1)), atol=1e-6)
-    assert G_angle(traj.q_gt, P.motion(traj.t - traj.t[0])["q"]).max() < 1e-3
+    assert G.angle_error(traj.q_gt, P.motion(traj.t - traj.t[0])["q"]).max() < 1e-3
     np.testing.assert_allclose(traj.p_gt[:, 0], 0.8 * (traj.t - traj.t[0]), atol=2e-3)
     with pytest.raises(SystemExit):
         data_cli.main(["import", str(P.write_sensor_logger(tmp_path / "s.zip")), "--out", str(root)])
     assert "no ground-truth orientation, ground-truth position (written as NaN)" in capsys.readouterr().out
-
-
-def G_angle(q1, q2):
-    from idol_lightning import geometry as G
-
-    return G.angle_error(q1, q2)
 
 
 def test_short_gaps_are_filled_long_gaps_fail_or_split(tmp_path):

@@ -311,12 +311,13 @@ def plot(traj: Trajectory, out: PipelineOutput, path: Path) -> Path:
     if traj.p_gt is not None and out.pos is not None:
         ax_xy.plot(traj.p_gt[:, 0], traj.p_gt[:, 1], "k--", lw=1, label="ground truth")
     ax_xy.set(xlabel="x (m)", ylabel="y (m)", title="trajectory", aspect="equal")
-    ax_xy.legend(loc="best", fontsize=8)
+    if out.pos is not None:
+        ax_xy.legend(loc="best", fontsize=8)
     ax_h.plot(t, np.degrees(np.unwrap(yaw_of(out.q))), label="predicted")
     finite = np.zeros(len(traj), bool) if traj.q_gt is None else np.isfinite(traj.q_gt).all(axis=1)
     if finite.any():
         ax_h.plot(t[finite], np.degrees(np.unwrap(yaw_of(traj.q_gt[finite]))), "k--", lw=1, label="ground truth")
-    ax_h.set(xlabel="time (s)", ylabel="heading (deg, unwrapped)", title="heading")
+    ax_h.set(xlabel="time (s)", ylabel="heading of the phone's x axis (deg, unwrapped)", title="heading")
     ax_h.legend(loc="best", fontsize=8)
     fig.suptitle(traj.meta.name)
     fig.tight_layout()
