@@ -59,5 +59,5 @@ def position_run(folder: Path, orientnet: Path, position: Path) -> Path:
     """A position run whose orientation source is the learned one from ``orientnet``."""
     return write_run(folder, position, "idol_lightning.modules.position_module.PositionModule",
                      {"dataset": "idol", "orientation_source": {
-                         "_target_": "idol_lightning.orientation_sources.LearnedOrientation",
+                         "_target_": "idol_lightning.methods.orientation.sources.LearnedOrientation",
                          "checkpoint": str(orientnet), "variant": "orientnet_ekf"}})

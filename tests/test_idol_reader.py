@@ -425,7 +425,7 @@ def test_nothing_assumes_iphone_orients_heading(tmp_path):
     try:
         from idol_lightning.methods.orientation.sources import ApiOrientation
     except ImportError:  # before the move to methods/
-        from idol_lightning.orientation_sources import ApiOrientation
+        from idol_lightning.methods.orientation.sources import ApiOrientation
     outputs = []
     for api_yaw in (np.radians(-105.0), 0.7):
         path = write_frame(tmp_path / f"{api_yaw:.2f}.feather", idol_frame(1000, rate=TUMBLE, api_yaw=api_yaw))

@@ -142,7 +142,7 @@ def test_a_model_without_magnetometer_runs_on_a_recording_without_one(tmp_path):
 def test_a_position_run_on_ground_truth_orientation_says_what_to_give(checkpoints, tmp_path, capsys):
     run = write_run(tmp_path / "run", checkpoints[1], "idol_lightning.modules.position_module.PositionModule",
                     {"dataset": "idol", "orientation_source": {
-                        "_target_": "idol_lightning.orientation_sources.GroundTruthOrientation"}})
+                        "_target_": "idol_lightning.methods.orientation.sources.GroundTruthOrientation"}})
     table = P.write_table(tmp_path / "walk.csv", seconds=5.0)
     assert _predict(["--run", str(run), "--input", str(table), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
