@@ -15,7 +15,7 @@ from idol_lightning.callbacks.prediction_writer import PredictionWriter
 from idol_lightning.callbacks.run_config import CHECKPOINT_KEY, RunConfigInCheckpoint, restorable_groups
 from idol_lightning.config_schema import RUN_KEYS, ConfigError, validate_config
 from idol_lightning.evaluation.report import evaluate_predictions, reference_summary, run_references
-from idol_lightning.runs import ORIENTNET
+from idol_lightning.runs import ORIENTNET, upgrade_targets
 from idol_lightning.utils.instantiate import instantiate_collection, without_logger_callbacks
 from idol_lightning.utils.run_metadata import write_run_metadata
 
@@ -71,7 +71,8 @@ def _evaluate(cfg: DictConfig, trainer: L.Trainer, module, datamodule, ckpt_path
     """Test (writes prediction files), then score them and write tables and figures.
 
     An orientation model (OrientNet, Brossard's gyro denoiser) tested on every test file is put
-    beside the API and the classical filters on the same files (``report.run_references``;
+    beside the API and the classical filters on the same files, an OrientNet also beside itself with
+    the EKF chosen on the run's validation trajectories (``report.run_references``;
     ``reference/*`` keys of the summary, their curves in the CDF); a partial test (``fast_dev_run``,
     ``limit_test_batches``) is not.
     """
@@ -89,7 +90,9 @@ def _evaluate(cfg: DictConfig, trainer: L.Trainer, module, datamodule, ckpt_path
         # the model's magnetometer calibration for the filters, as in Table 1 (none without one)
         calibrated = isinstance(module, OrientationModule) and ckpt_path and cfg.data.get("calibration") != "none"
         checkpoints = {ORIENTNET: ckpt_path} if calibrated else None
-        references, _ = run_references(datamodule.test_trajectories, output_dir, checkpoints)
+        orientnet = ckpt_path if isinstance(module, OrientationModule) and ckpt_path else None
+        references, _ = run_references(datamodule.test_trajectories, output_dir, checkpoints, orientnet=orientnet,
+                                       validation=datamodule.val_trajectories or ())
     label = str(cfg.model.get("_target_", cfg.task_name)).rsplit(".", 1)[-1]
     result = evaluate_predictions(datamodule.test_trajectories, output_dir / "predictions", output_dir,
                                   label=label, allow_missing=partial, references=references)
@@ -199,10 +202,10 @@ def saved_run_config(ckpt_path: str, info: dict[str, Any]) -> Optional[dict[str,
     """The evaluated run's config groups: from the checkpoint, else from the ``config.yaml`` of its
     run folder (``<run>/checkpoints/<file>.ckpt``, written resolved); None when neither has them."""
     if info["run_config"]:
-        return info["run_config"]
+        return upgrade_targets(info["run_config"])
     run_yaml = Path(ckpt_path).resolve().parent.parent / "config.yaml"
     if run_yaml.is_file():
-        return restorable_groups(OmegaConf.to_container(OmegaConf.load(run_yaml), resolve=False))
+        return upgrade_targets(restorable_groups(OmegaConf.to_container(OmegaConf.load(run_yaml), resolve=False)))
     return None
 
 

@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any, Mapping, Optional, Sequence
 
 import hydra
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, ListConfig, OmegaConf
 
 from idol_lightning.config_schema import ConfigError
 from idol_lightning.data.trajectory import Trajectory
@@ -43,6 +43,34 @@ class TrainedRun:
     @property
     def dataset(self) -> str:
         return str(self.cfg.data.dataset)
+
+
+# Classes whose module moved (one home for every method: methods/orientation, methods/position). A run
+# folder or checkpoint written before names them by the old path; :func:`upgrade_targets` renames them.
+MOVED_TARGETS = {
+    "idol_lightning.orientation_sources.": "idol_lightning.methods.orientation.sources.",
+    "idol_lightning.evaluation.orientation_methods.": "idol_lightning.methods.orientation.",
+    "idol_lightning.methods.tlio.": "idol_lightning.methods.position.tlio.",
+    "idol_lightning.methods.joint.": "idol_lightning.methods.position.joint.",
+}
+
+
+def upgrade_targets(cfg: Any) -> Any:
+    """``cfg`` (a DictConfig or plain container, changed in place and returned) with every ``_target_``
+    under a moved module (:data:`MOVED_TARGETS`) renamed to its current one."""
+    nodes = [cfg]
+    while nodes:
+        node = nodes.pop()
+        items = node.items() if isinstance(node, (Mapping, DictConfig)) else enumerate(node) \
+            if isinstance(node, (list, ListConfig)) else ()
+        for key, value in list(items):
+            if key == "_target_" and isinstance(value, str):
+                old = next((o for o in MOVED_TARGETS if value.startswith(o)), None)
+                if old is not None:
+                    node[key] = MOVED_TARGETS[old] + value[len(old):]
+            elif isinstance(value, (Mapping, DictConfig, list, ListConfig)):
+                nodes.append(value)
+    return cfg
 
 
 def run_label(data_cfg: Mapping[str, Any]) -> str:
@@ -108,7 +136,7 @@ def find_runs(folders: Sequence[Path], kind: str) -> tuple[list[TrainedRun], lis
             if (run_dir / "FAILED").is_file():
                 notes.append(f"{kind} run {run_dir} failed (see its FAILED file) and is left out.")
                 continue
-            cfg = OmegaConf.load(run_dir / "config.yaml")
+            cfg = upgrade_targets(OmegaConf.load(run_dir / "config.yaml"))
             if task_kind(run_dir, cfg) != kind:
                 raise ConfigError(f"{run_dir}: given as a {kind} run but it trained {task_kind(run_dir, cfg)}")
             try:

@@ -122,3 +122,25 @@ def test_the_checks_catch_an_upward_import_and_a_circle():
     loop = {"idol_lightning.data.a": {"idol_lightning.data.b"}, "idol_lightning.data.b": {"idol_lightning.data.c"},
             "idol_lightning.data.c": {"idol_lightning.data.a"}, "idol_lightning.data.d": {"idol_lightning.data.a"}}
     assert circles(loop) == [["idol_lightning.data.a", "idol_lightning.data.b", "idol_lightning.data.c"]]
+
+
+def test_a_run_written_before_the_move_names_its_classes_by_their_new_modules():
+    """Run folders and checkpoints written before methods moved keep working: their ``_target_``
+    paths are renamed when read (``idol_lightning.runs.upgrade_targets``), and each resolves."""
+    import hydra
+    from omegaconf import OmegaConf
+
+    from idol_lightning.runs import MOVED_TARGETS, upgrade_targets
+
+    old = OmegaConf.create({"data": {"orientation_source": {
+        "_target_": "idol_lightning.orientation_sources.GroundTruthOrientation"}},
+        "methods": [{"_target_": "idol_lightning.evaluation.orientation_methods.ApiMethod"},
+                    {"_target_": "idol_lightning.methods.tlio.TlioMethod"}], "other": {"_target_": "torch.nn.Linear"}})
+    new = upgrade_targets(old)
+    assert new.data.orientation_source._target_ == "idol_lightning.methods.orientation.sources.GroundTruthOrientation"
+    assert [m._target_ for m in new.methods] == ["idol_lightning.methods.orientation.ApiMethod",
+                                                 "idol_lightning.methods.position.tlio.TlioMethod"]
+    assert new.other._target_ == "torch.nn.Linear"
+    for target in (new.data.orientation_source._target_, *(m._target_ for m in new.methods)):
+        hydra.utils.get_class(target)
+    assert all(new_prefix.startswith("idol_lightning.methods.") for new_prefix in MOVED_TARGETS.values())

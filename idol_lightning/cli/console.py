@@ -64,19 +64,29 @@ def print_run_summary(title: str, metrics: Mapping[str, Any], console: Console |
         table = Table(title=f"test set, {_count(trajectories)}: orientation error (rad, over all steps)")
         for column in ("method", "RMSE (rad)", "mean (rad)", "median (rad)"):
             table.add_column(column, justify="left" if column == "method" else "right")
-        rows = [(f"{metrics.get('model', 'this run')} (this run)", "test/")]
+        from idol_lightning.evaluation.report import EKF_CHOICE
+
+        model = metrics.get("model", "this run")
+        network = "the network alone" if model == "OrientNet" else "this run's test predictions"
+        rows = [(f"{model} (this run)", "test/", network)]
+        if f"reference/{EKF_CHOICE}/orient_rmse" in metrics:
+            rows.append((f"{model} + EKF", f"reference/{EKF_CHOICE}/",
+                         "IDOL's orientation module: the EKF variant, Q and R chosen on the run's validation "
+                         "trajectories (Table 1's row)"))
         if "reference/api/orient_rmse" in metrics:
-            rows.append(("api (phone)", "reference/api/"))
+            rows.append(("api (phone)", "reference/api/", "the phone's own orientation"))
         best = metrics.get("reference/best_classical")
         if best:
-            rows.append((f"{best} (best classical filter)", f"reference/{best}/"))
-        for name, prefix in rows:
+            rows.append((f"{best} (best classical filter)", f"reference/{best}/", "Madgwick or VQF, the better here"))
+        for name, prefix, _ in rows:
             table.add_row(escape(name), *(_number(metrics.get(prefix + key)) for key in
                                           ("orient_rmse", "orient_mean", "orient_median")))
         console.print(table)
+        for name, _, what in rows:
+            console.print(f"{escape(name)}: {what}", soft_wrap=True, highlight=False)
         if len(rows) > 1:
-            console.print("api and filters: one heading offset per trajectory removed (as in Table 1); "
-                          f"their files are in {metrics.get('output_dir', '<run>')}/references", soft_wrap=True,
+            console.print("api and filters: one heading offset per trajectory removed (as in Table 1); the "
+                          f"references' files are in {metrics.get('output_dir', '<run>')}/references", soft_wrap=True,
                           highlight=False)
         if "test/within_1sigma" in metrics:
             shares = ", ".join(f"{100 * metrics[f'test/within_{k}sigma']:.0f} % within {k}σ" for k in (1, 2, 3))

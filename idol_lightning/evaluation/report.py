@@ -1,8 +1,11 @@
 """After a test run: score the prediction files, write the tables and the figures of the run.
 
 Orientation runs are also put beside references on the same test files (:func:`run_references`):
-the phone's API orientation and the classical filters Madgwick and VQF, with the settings of
-``conf/methods/orientation.yaml`` (each with its own alignment, as in Table 1). They take seconds.
+IDOL's orientation module as Table 1 runs it (the run's OrientNet + the EKF variant and ``Q``/``R``
+chosen on the run's validation trajectories, :data:`EKF_CHOICE`), the phone's API orientation and
+the classical filters Madgwick and VQF, with the settings of ``conf/methods/orientation.yaml`` (each
+with its own alignment, as in Table 1). The filters take seconds, the EKF choice about 40 s per
+4 min of validation data.
 """
 from __future__ import annotations
 
@@ -13,35 +16,47 @@ from typing import Mapping, Optional, Sequence
 import numpy as np
 
 from idol_lightning.data.trajectory import Trajectory
+from idol_lightning.evaluation.runner import run_methods, tune_methods
 from idol_lightning.evaluation.scorer import score, write_report
+from idol_lightning.methods.registry import instantiate_methods
+from idol_lightning.runs import ORIENTNET, load_methods_config
 
 log = logging.getLogger(__name__)
 
 API = "api"
 CLASSICAL_FILTERS = ("madgwick", "vqf")  # the best of them is the "best classical filter"
+EKF_CHOICE = "orientnet_ekf_chosen"  # Table 1's OrientNet + EKF row: the filter chosen on validation trajectories
 REFERENCE_DIR = "references"  # <run>/references/{predictions,scores}/<method>
 
 
 def run_references(trajectories: Sequence[Trajectory], out_dir: Path,
-                   checkpoints: Optional[Mapping[str, str]] = None) -> tuple[dict[str, dict], dict[str, str]]:
-    """Run :data:`API` and :data:`CLASSICAL_FILTERS` on ``trajectories`` through
-    :func:`~idol_lightning.evaluation.runner.run_methods`, writing under ``out_dir/references``.
+                   checkpoints: Optional[Mapping[str, str]] = None, orientnet: Optional[str] = None,
+                   validation: Sequence[Trajectory] = ()) -> tuple[dict[str, dict], dict[str, str]]:
+    """Run :data:`API`, :data:`CLASSICAL_FILTERS` and, given the run's OrientNet checkpoint
+    ``orientnet``, :data:`EKF_CHOICE` tuned on ``validation`` (the run's held-out training
+    trajectories, never its test set) on ``trajectories`` through
+    :func:`~idol_lightning.evaluation.runner.run_methods`, writing under ``out_dir/references``
+    (the EKF choice's record in ``references/tuning.json``).
 
     ``checkpoints`` (``{"orientnet": path}``, a checkpoint with a magnetometer calibration): the
     filters' ``auto`` calibration falls back to the OrientNet checkpoint's, as in Table 1. Returns
     ``({method: scorer result}, {skipped method: reason})``: the API is skipped where the files
-    have no API orientation (BROAD), a filter where no calibration can be fitted (a warning); a
-    reference never stops the run it is compared with.
+    have no API orientation (BROAD), a filter where no calibration can be fitted (a warning), the
+    EKF choice without validation trajectories; a reference never stops the run it is compared with.
     """
-    from idol_lightning.methods.orientation import instantiate_methods
-    from idol_lightning.evaluation.runner import run_methods
-    from idol_lightning.runs import load_methods_config
-
+    out_dir = Path(out_dir) / REFERENCE_DIR
+    methods = instantiate_methods(load_methods_config(only=[API, *CLASSICAL_FILTERS]), checkpoints)
+    if orientnet is not None:
+        methods += instantiate_methods(load_methods_config(only=[EKF_CHOICE]), {ORIENTNET: orientnet})
     results: dict[str, dict] = {}
     skipped: dict[str, str] = {}
-    for method in instantiate_methods(load_methods_config(only=[API, *CLASSICAL_FILTERS]), checkpoints):
+    for method in methods:
         try:
-            runs, not_run = run_methods(trajectories, [method], Path(out_dir) / REFERENCE_DIR)
+            ready, notes = tune_methods([method], validation, "validation", out_dir if method.needs_tuning else None)
+            if not ready:
+                skipped[method.name] = " ".join(notes)
+                continue
+            runs, not_run = run_methods(trajectories, ready, out_dir)
         except ValueError as err:  # e.g. magnetometer samples that fit no ellipsoid
             log.warning("reference %s left out: %s", method.name, str(err).splitlines()[0])
             skipped[method.name] = str(err).splitlines()[0]
