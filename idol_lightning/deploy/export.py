@@ -25,6 +25,7 @@ from typing import Optional, Sequence
 import numpy as np
 import torch
 
+from idol_lightning.calibration.checkpoint import calibration_for
 from idol_lightning.calibration.magnetometer import MagCalibration
 from idol_lightning.calibration.per_recording import RecordingCalibrator
 from idol_lightning.config_schema import ConfigError
@@ -126,15 +127,12 @@ class ExportedPipeline:
 
     def calibration_for(self, traj: Trajectory) -> MagCalibration:
         """As :meth:`~idol_lightning.inference.OrientationPredictor.calibration_for`."""
-        if self.recording is not None:
-            return self.recording(traj)
-        key = f"{traj.meta.dataset}/building{traj.meta.building}"
-        if key in self.calibrations:
-            return self.calibrations[key]
-        if len(self.calibrations) == 1:
-            return next(iter(self.calibrations.values()))
-        raise DataError(traj.meta.source, f"no calibration for {key}; {self.folder / CALIBRATION_FILE} has "
-                                          f"{sorted(self.calibrations)}")
+        try:
+            return calibration_for(traj, self.calibrations, self.recording)
+        except KeyError:
+            key = f"{traj.meta.dataset}/building{traj.meta.building}"
+            raise DataError(traj.meta.source, f"no calibration for {key}; {self.folder / CALIBRATION_FILE} has "
+                                              f"{sorted(self.calibrations)}") from None
 
     @torch.no_grad()
     def predict(self, traj: Trajectory, start_xy: Sequence[float] = (0.0, 0.0),
