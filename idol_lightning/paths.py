@@ -3,7 +3,7 @@
 ``PROJECT_ROOT`` is the checkout that holds ``conf/`` (the parent of this package). The config
 resolver ``${idol.project_root:}`` returns it; ``conf/paths/default.yaml`` puts the data
 (``data/``) and run folders (``outputs/``) under it unless the environment variable ``IDOL_ROOT``
-names another root; ``${idol.phones_suffix:<mode>}`` and ``${idol.field_suffix:<model>}`` name a simulated root after its phones and building field
+names another root; ``${idol.phones_suffix:<mode>}``, ``${idol.field_suffix:<model>}`` and ``${idol.api_suffix:<model>}`` name a simulated root after its phones, building field and phone API
 (``conf/data/sim.yaml``). Registered on import of :mod:`idol_lightning`.
 """
 from __future__ import annotations
@@ -17,7 +17,7 @@ CONFIG_DIR = PROJECT_ROOT / "conf"
 
 
 def register_resolvers() -> None:
-    """Register ``${idol.project_root:}``, ``${idol.phones_suffix:...}``, ``${idol.field_suffix:...}`` and ``${idol.run_tags:...}``
+    """Register ``${idol.project_root:}``, ``${idol.phones_suffix:...}``, ``${idol.field_suffix:...}``, ``${idol.api_suffix:...}`` and ``${idol.run_tags:...}``
     (W&B tags, :func:`idol_lightning.loggers.run_tags`) with OmegaConf (idempotent)."""
     if not OmegaConf.has_resolver("idol.project_root"):
         OmegaConf.register_new_resolver("idol.project_root", lambda: str(PROJECT_ROOT))
@@ -25,6 +25,8 @@ def register_resolvers() -> None:
         OmegaConf.register_new_resolver("idol.phones_suffix", phones_suffix)
     if not OmegaConf.has_resolver("idol.field_suffix"):
         OmegaConf.register_new_resolver("idol.field_suffix", field_suffix)
+    if not OmegaConf.has_resolver("idol.api_suffix"):
+        OmegaConf.register_new_resolver("idol.api_suffix", api_suffix)
     if not OmegaConf.has_resolver("idol.required"):
         OmegaConf.register_new_resolver("idol.required", required)
     if not OmegaConf.has_resolver("idol.run_tags"):
@@ -43,6 +45,13 @@ def field_suffix(field: str) -> str:
     (``data.simulate.field``): none for ``dipoles`` (the root written before field models could be
     chosen), else ``-field_<model>``."""
     return "" if field == "dipoles" else f"-field_{field}"
+
+
+def api_suffix(api: str) -> str:
+    """The folder-name suffix of a root simulated with the phone API model ``api``
+    (``data.simulate.api``): none for ``vqf`` (the root written before API models could be chosen),
+    else ``-api_<model>``."""
+    return "" if api == "vqf" else f"-api_{api}"
 
 
 def required(what: str) -> None:

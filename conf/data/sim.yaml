@@ -1,12 +1,13 @@
 # The embedded default: the simulator writes an IDOL-layout root on first use, read by the IDOL reader.
 _target_: idol_lightning.data.datamodule.OrientationDataModule
-root: ${paths.data_dir}/sim-${data.simulate.preset}-seed${data.simulate.seed}${idol.phones_suffix:${data.simulate.phones}}${idol.field_suffix:${data.simulate.field}}
+root: ${paths.data_dir}/sim-${data.simulate.preset}-seed${data.simulate.seed}${idol.phones_suffix:${data.simulate.phones}}${idol.field_suffix:${data.simulate.field}}${idol.api_suffix:${data.simulate.api}}
 dataset: idol
 simulate:
   preset: mini       # tiny | mini | paper
   seed: 0
   phones: single     # single | per_subject | unseen (the unknown subjects' phone models unseen); docs/data.md
   field: dipoles     # dipoles | structural: the buildings' magnetic field model (docs/data.md)
+  api: vqf           # vqf | realistic: the phone's own orientation (iphoneOrient*), realistic = as poor as real phones
 buildings: [1]
 fit_splits: [train]
 test_splits: [known]

@@ -21,6 +21,7 @@ on it, check a download's frames and units, or draw the simulator's realism figu
 examples:
   idol-data simulate --preset mini --out data/sim-mini-seed0 --seed 0
   idol-data simulate --preset mini --out data/sim-mini-seed0-phones_unseen --phones unseen
+  idol-data simulate --preset mini --out data/sim-mini-seed0-api_realistic --api realistic
   idol-data validate data/sim-mini-seed0
   idol-data validate data/broad --dataset broad
   idol-data check /path/to/idol
@@ -33,9 +34,10 @@ examples:
 def _simulate(args: argparse.Namespace) -> int:
     from idol_lightning.data.simulator import simulate_dataset
 
-    summary = simulate_dataset(args.out, preset=args.preset, seed=args.seed, phones=args.phones, field=args.field)
+    summary = simulate_dataset(args.out, preset=args.preset, seed=args.seed, phones=args.phones, field=args.field,
+                               api=args.api)
     table = Table(title=f"simulated preset {summary['preset']} (seed {summary['seed']}, phones {summary['phones']}, "
-                        f"field {summary['field']}) "
+                        f"field {summary['field']}, api {summary['api']}) "
                         f"into {summary['out_dir']}")
     table.add_column("building")
     table.add_column("split")
@@ -142,6 +144,10 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--field", default="dipoles", metavar="{dipoles,structural}",
                      help="the buildings' magnetic field: dipoles (steel dipoles in the walls; default) or "
                           "structural (rebar slabs, columns, beams and DC conduits from physics; docs/data.md)")
+    sim.add_argument("--api", default="vqf", metavar="{vqf,realistic}",
+                     help="the phone's own orientation (iphoneOrient*): vqf (causal VQF, near-exact hard iron; "
+                          "default) or realistic (an Android-like OS hard-iron estimate and fusion that accepts "
+                          "disturbed fields, as poor as real phones; docs/data.md)")
     sim.set_defaults(func=_simulate)
     val = sub.add_parser("validate", help="read every trajectory of a root and report problems",
                          description="Read every trajectory of a dataset root as training would (columns, "

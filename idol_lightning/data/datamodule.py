@@ -182,11 +182,11 @@ class OrientationDataModule(L.LightningDataModule):
         if sim and not (self.root.exists() and any(self.root.iterdir())):
             from idol_lightning.data.simulator import simulate_if_absent
 
-            phones, field = sim.get("phones", "single"), sim.get("field", "dipoles")
-            log.info("simulating preset %s (seed %s, phones %s, field %s) into %s", sim["preset"], sim.get("seed", 0),
-                     phones, field, self.root)
+            phones, field, api = sim.get("phones", "single"), sim.get("field", "dipoles"), sim.get("api", "vqf")
+            log.info("simulating preset %s (seed %s, phones %s, field %s, api %s) into %s", sim["preset"],
+                     sim.get("seed", 0), phones, field, api, self.root)
             simulate_if_absent(self.root, preset=sim["preset"], seed=int(sim.get("seed", 0)), phones=phones,
-                               field=field)
+                               field=field, api=api)
 
     def _read(self, splits: Sequence[str], trials: Optional[Sequence[str]]) -> list[Trajectory]:
         if self.hparams.dataset == "broad":

@@ -1,5 +1,9 @@
 """The phone's own orientation estimate (``iphoneOrient*``): a classical 9-axis filter on its sensors.
 
+Two models (``data.simulate.api``, :data:`API_MODELS`): ``vqf`` (the default, below) and
+``realistic`` (:mod:`~idol_lightning.data.simulator.api_realistic`: an Android-like OS hard-iron
+estimate and fusion, as poor as real phones).
+
 CoreMotion is not available, so the simulated phone runs VQF (Laidig & Seel 2023, the causal
 filter at the authors' defaults, 9D: gyroscope + accelerometer + magnetometer) on the simulated
 noisy readings, after the coarse hard-iron correction a phone has from its own background
@@ -14,8 +18,19 @@ from __future__ import annotations
 import numpy as np
 import vqf
 
+from idol_lightning.config_schema import ConfigError
 from idol_lightning.data.simulator.motion import DT
 from idol_lightning.geometry.quaternion import from_yaw, normalize, quat_mul
+
+API_MODELS = ("vqf", "realistic")
+
+
+def check_api_model(api: str) -> str:
+    """``api`` if it is one of :data:`API_MODELS`; else a :class:`ConfigError` naming the choices."""
+    if api not in API_MODELS:
+        raise ConfigError(f"api={api!r} (data.simulate.api, idol-data simulate --api) is not a phone API model; "
+                          f"choose one of {', '.join(API_MODELS)}")
+    return api
 
 
 def api_orientation(gyr: np.ndarray, acc: np.ndarray, mag: np.ndarray, hard_iron_estimate: np.ndarray,

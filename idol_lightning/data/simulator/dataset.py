@@ -8,7 +8,9 @@ ground truth carries the rig's own error (low-pass, ≈1.5° RMS orientation, �
 ``simulation.json`` at the root records the preset, seed and per-recording sensor parameters
 (hard/soft iron, API frame) so that the realism report can compare against the truth; with
 per-subject phones (``phones``, :mod:`~idol_lightning.data.simulator.phones`) also the phone mode and
-each recording's phone (model name and parameters).
+each recording's phone (model name and parameters); with the ``realistic`` API
+(:mod:`~idol_lightning.data.simulator.api_realistic`) also ``api_model`` and, per recording, how
+often the OS re-learnt its hard-iron estimate and its last value.
 """
 from __future__ import annotations
 
@@ -28,7 +30,8 @@ from idol_lightning.data.idol_layout import (
     ACC_SIGN_COREMOTION, API_ORIENT, BUILDINGS, GT_ORIENT, GT_POS, PHONE_ACC, PHONE_GYR, PHONE_MAG,
     R_STENCIL_PHONE, RIG_ACC, RIG_GYR, SPLITS, STANDARD_GRAVITY, TIMESTAMP,
 )
-from idol_lightning.data.simulator.api_filter import api_orientation
+from idol_lightning.data.simulator.api_filter import api_orientation, check_api_model
+from idol_lightning.data.simulator.api_realistic import START_HARD_IRON_ERROR_UT, realistic_api_orientation
 from idol_lightning.data.simulator.buildings import FIELD_MODELS, Building, make_building
 from idol_lightning.data.simulator.motion import DT, RATE, simulate_motion
 from idol_lightning.data.simulator.noise import smooth_noise
@@ -56,17 +59,26 @@ def stencil_phone_quaternion() -> np.ndarray:
 
 
 def simulate_recording(building: Building, subject: Subject, duration: float, rng: np.random.Generator,
-                       phone: Phone, t0: float, calibration_s: float = 0.0) -> tuple[dict, dict]:
-    """One recording with ``phone``: ``(columns, record)`` with the IDOL columns and a JSON-ready description."""
+                       phone: Phone, t0: float, calibration_s: float = 0.0, api: str = "vqf") -> tuple[dict, dict]:
+    """One recording with ``phone``: ``(columns, record)`` with the IDOL columns and a JSON-ready description.
+
+    ``api`` (:data:`~idol_lightning.data.simulator.api_filter.API_MODELS`) chooses the phone's own
+    orientation estimate; it draws as many numbers from ``rng`` as ``vqf`` does, so every other column
+    is the same for both."""
     motion = simulate_motion(building, subject, duration, rng, calibration_s)
     n = len(motion.t)
     magnetometer = dataclasses.replace(phone.magnetometer,
                                        hard_iron=phone.magnetometer.hard_iron + rng.normal(0.0, HARD_IRON_DRIFT, 3))
     acc, gyr = phone.imu_readings(motion.specific_force, motion.omega, rng)
     mag = magnetometer_readings(motion.q, building.field(motion.p), magnetometer, rng)
-    hard_iron_estimate = magnetometer.hard_iron + rng.normal(0.0, API_HARD_IRON_ERROR, 3)
-    api_yaw = float(rng.uniform(-np.pi, np.pi))
-    q_api = api_orientation(gyr, acc, mag, hard_iron_estimate, api_yaw)
+    if api == "vqf":
+        hard_iron_estimate = magnetometer.hard_iron + rng.normal(0.0, API_HARD_IRON_ERROR, 3)
+        api_yaw = float(rng.uniform(-np.pi, np.pi))
+        q_api = api_orientation(gyr, acc, mag, hard_iron_estimate, api_yaw)
+    else:  # realistic: the OS's stored estimate, re-learnt during the recording
+        hard_iron_estimate = magnetometer.hard_iron + rng.normal(0.0, START_HARD_IRON_ERROR_UT, 3)
+        api_yaw = float(rng.uniform(-np.pi, np.pi))
+        q_api, os_hard_iron = realistic_api_orientation(gyr, acc, mag, hard_iron_estimate, api_yaw)
 
     q_sp = stencil_phone_quaternion()
     r_sp = R_STENCIL_PHONE
@@ -101,6 +113,9 @@ def simulate_recording(building: Building, subject: Subject, duration: float, rn
         "api_hard_iron_estimate": hard_iron_estimate.tolist(),
         "api_frame_yaw": api_yaw,
     }
+    if api != "vqf":  # vqf: the record written before API models could be chosen
+        record["api_hard_iron_relearnt"] = int(np.count_nonzero(np.any(np.diff(os_hard_iron, axis=0) != 0.0, axis=1)))
+        record["api_hard_iron_final"] = os_hard_iron[-1].tolist()
     return columns, record
 
 
@@ -117,7 +132,7 @@ def _prepare_output(out_dir: Path) -> None:
 
 
 def simulate_dataset(out_dir: Path, preset: str = "mini", seed: int = 0, phones: str = "single",
-                     field: str = "dipoles") -> dict:
+                     field: str = "dipoles", api: str = "vqf") -> dict:
     """Write a simulated dataset in the IDOL layout to ``out_dir``; returns a summary.
 
     ``phones`` (:data:`~idol_lightning.data.simulator.phones.PHONE_MODES`): ``"single"`` one phone
@@ -127,8 +142,11 @@ def simulate_dataset(out_dir: Path, preset: str = "mini", seed: int = 0, phones:
     and noise draws do not depend on ``phones``. ``field``
     (:data:`~idol_lightning.data.simulator.buildings.FIELD_MODELS`): the buildings' magnetic field,
     ``"dipoles"`` (the default: the files written before field models could be chosen) or
-    ``"structural"`` (slabs, columns, beams and conduits; docs/data.md). Same ``(preset, seed,
-    phones, field)`` → byte-identical files. The summary holds the number of files, hours per ``building{b}`` and split, total hours
+    ``"structural"`` (slabs, columns, beams and conduits; docs/data.md). ``api``
+    (:data:`~idol_lightning.data.simulator.api_filter.API_MODELS`): the phone's own orientation,
+    ``"vqf"`` (the default: the files written before API models could be chosen) or ``"realistic"``
+    (an Android-like OS hard-iron estimate and fusion; docs/data.md); only ``iphoneOrient*`` and the
+    records differ. Same ``(preset, seed, phones, field, api)`` → byte-identical files. The summary holds the number of files, hours per ``building{b}`` and split, total hours
     and the seconds taken. Torch runs single-threaded meanwhile (its per-call threading costs more
     than it gains on these elementwise operations).
     """
@@ -136,23 +154,24 @@ def simulate_dataset(out_dir: Path, preset: str = "mini", seed: int = 0, phones:
     if field not in FIELD_MODELS:
         raise ConfigError(f"field={field!r} (data.simulate.field, idol-data simulate --field) is not a building "
                           f"field model; choose one of {', '.join(FIELD_MODELS)}")
+    check_api_model(api)
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
-        return _simulate_dataset(Path(out_dir), preset, seed, phones, field)
+        return _simulate_dataset(Path(out_dir), preset, seed, phones, field, api)
     finally:
         torch.set_num_threads(threads)
 
 
 def simulate_if_absent(out_dir: Path, preset: str = "mini", seed: int = 0, phones: str = "single",
-                       field: str = "dipoles") -> Optional[dict]:
+                       field: str = "dipoles", api: str = "vqf") -> Optional[dict]:
     """:func:`simulate_dataset` into ``out_dir`` unless it already holds files; returns the summary, or
     None when nothing was simulated.
 
     Safe when several processes start at once on the same ``out_dir`` (``make -j`` trainings on a fresh
     checkout): each simulates into a private sibling folder and renames it into place, so ``out_dir``
     only ever appears complete; a process that finds it already renamed by another discards its own
-    copy (the simulation is deterministic in ``preset``, ``seed``, ``phones``, ``field``: the copies
+    copy (the simulation is deterministic in ``preset``, ``seed``, ``phones``, ``field``, ``api``: the copies
     are the same data)."""
     out_dir = Path(out_dir)
     if out_dir.exists() and any(out_dir.iterdir()):
@@ -160,7 +179,7 @@ def simulate_if_absent(out_dir: Path, preset: str = "mini", seed: int = 0, phone
     partial = out_dir.with_name(f".{out_dir.name}.partial-{os.getpid()}")
     shutil.rmtree(partial, ignore_errors=True)
     try:
-        summary = simulate_dataset(partial, preset=preset, seed=seed, phones=phones, field=field)
+        summary = simulate_dataset(partial, preset=preset, seed=seed, phones=phones, field=field, api=api)
         try:
             os.rename(partial, out_dir)  # atomic; replaces an empty out_dir, fails on a complete one
         except OSError:
@@ -172,7 +191,7 @@ def simulate_if_absent(out_dir: Path, preset: str = "mini", seed: int = 0, phone
     return {**summary, "out_dir": str(out_dir)}
 
 
-def _simulate_dataset(out_dir: Path, preset: str, seed: int, phones: str, field: str) -> dict:
+def _simulate_dataset(out_dir: Path, preset: str, seed: int, phones: str, field: str, api: str) -> dict:
     start = time.perf_counter()
     spec = get_preset(preset)
     _prepare_output(out_dir)
@@ -199,7 +218,7 @@ def _simulate_dataset(out_dir: Path, preset: str, seed: int, phones: str, field:
             calibration_s = spec.calibration_s if (len(records) % 3 == 0) else 0.0
             t0 = EPOCH0 + 3600.0 * len(records) + float(file_rng.uniform(0.0, 600.0))
             columns, record = simulate_recording(building, subjects[int(sid)], float(duration), file_rng,
-                                                 subject_phones[int(sid)], t0, calibration_s)
+                                                 subject_phones[int(sid)], t0, calibration_s, api)
             if phones != "single":  # single: the records written before phones could be chosen
                 record["phone"] = subject_phones[int(sid)].to_dict()
             write_recording(folder / f"{i}.feather", columns)
@@ -219,6 +238,8 @@ def _simulate_dataset(out_dir: Path, preset: str, seed: int, phones: str, field:
         description["phones"] = phones
     if field != "dipoles":  # dipoles: the description written before field models could be chosen
         description["field_model"] = field
+    if api != "vqf":  # vqf: the description written before API models could be chosen
+        description["api_model"] = api
     (out_dir / SIMULATION_FILE).write_text(json.dumps(description, indent=1) + "\n")
     return {
         "out_dir": str(out_dir),
@@ -226,6 +247,7 @@ def _simulate_dataset(out_dir: Path, preset: str, seed: int, phones: str, field:
         "seed": seed,
         "phones": phones,
         "field": field,
+        "api": api,
         "files": len(records),
         "hours": hours,
         "total_hours": float(sum(sum(h.values()) for h in hours.values())),
