@@ -27,6 +27,7 @@ examples:
   idol-data check /path/to/idol
   idol-data check /path/to/tyrex_nexus5 --reader extrinsic=identity
   idol-data realism --root data/sim-mini-seed0 --out docs/figures
+  idol-data api-stats --root data/sim-mini-seed0 --root data/sim-mini-seed0-api_realistic --tyrex /path/to/tyrex_nexus5
   idol-data import walk.zip --out data/my-walks --building 1 --split known
 """
 
@@ -57,6 +58,36 @@ def _validate(args: argparse.Namespace) -> int:
     summary = summarize_root(args.root, dataset=args.dataset)
     print_summary(summary, console=console)
     return 1 if summary.errors else 0
+
+
+def _api_stats(args: argparse.Namespace) -> int:
+    from idol_lightning.data.simulator.api_statistics import (
+        CLASSES, pieces_as_dicts, simulated_pieces, summarize, tyrex_pieces,
+    )
+
+    rows = {}
+    for root in args.root:
+        rows[f"{root.name} ({args.piece_s:.0f} s pieces)"] = simulated_pieces(root, args.piece_s)
+    if args.tyrex:
+        rows[f"{args.tyrex.name} (files)"] = tyrex_pieces(args.tyrex)
+    table = Table(title="phone API orientation RMSE (rad), mean [median] over pieces; yaw fitted on 5–10 s / on all")
+    for column in ("source", "class", "pieces", "hours", "RMSE yaw 5–10 s", "RMSE yaw all", "tilt RMSE (deg)"):
+        table.add_column(column, justify="left" if column in ("source", "class") else "right")
+    report = {}
+    for name, pieces in rows.items():
+        summary = report[name] = summarize(pieces)
+        for kind in CLASSES:
+            r = summary[kind]
+            table.add_row(name, kind, str(r["pieces"]), f"{r['hours']:.2f}",
+                          f"{r['rmse_yaw5s_mean']:.3f} [{r['rmse_yaw5s_median']:.3f}]",
+                          f"{r['rmse_yawall_mean']:.3f} [{r['rmse_yawall_median']:.3f}]",
+                          f"{r['tilt_rmse_deg_mean']:.2f} [{r['tilt_rmse_deg_median']:.2f}]")
+    console.print(table)
+    if args.out:
+        args.out.write_text(json.dumps({name: {"summary": report[name], "pieces": pieces_as_dicts(pieces)}
+                                        for name, pieces in rows.items()}, indent=1) + "\n")
+        console.print(f"wrote {args.out}", highlight=False)
+    return 0
 
 
 def _reader_overrides(pairs: list[str]) -> dict:
@@ -193,6 +224,18 @@ def build_parser() -> argparse.ArgumentParser:
                      help="also compare the building field models (dipoles, structural) with published indoor "
                           "surveys: magnetic_field_models.png and .json (about 30 s)")
     rea.set_defaults(func=_realism)
+    api = sub.add_parser("api-stats", help="the phone API's error statistics against a real phone's (docs/results.md)",
+                         description="Score iphoneOrient* of simulated roots in pieces, as the Tyrex Nexus 5 "
+                                     "reference numbers are scored (yaw fitted on 5-10 s, RMSE per piece), split "
+                                     "by the field distortion along the path (NoDist < 5 µT RMS, Dist >= 14 µT), "
+                                     "beside a Tyrex-layout root's own files (Dist/NoDist trials).")
+    api.add_argument("--root", type=Path, action="append", default=[], metavar="DIR",
+                     help="a simulated dataset root (repeatable)")
+    api.add_argument("--tyrex", type=Path, default=None, metavar="DIR",
+                     help="a Tyrex-layout root (e.g. /path/to/tyrex_nexus5) whose iphoneOrient* is a real phone's")
+    api.add_argument("--piece-s", type=float, default=60.0, metavar="S", help="piece length in s (default 60)")
+    api.add_argument("--out", type=Path, default=None, metavar="FILE", help="also write the numbers as JSON")
+    api.set_defaults(func=_api_stats)
     return parser
 
 
