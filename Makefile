@@ -7,11 +7,15 @@ SEED ?= 0
 DATA ?= data/sim-$(PRESET)-seed$(SEED)
 ARGS ?=
 # The command-line tools of this checkout's package (python -m from here, not whatever the venv's scripts point at).
-EVAL = OMP_NUM_THREADS=$(THREADS) IDOL_TORCH_THREADS=$(THREADS) $(PY) -m idol_lightning.cli.evaluate
-TABLES_CLI = OMP_NUM_THREADS=$(THREADS) IDOL_TORCH_THREADS=$(THREADS) $(PY) -m idol_lightning.cli.tables
+EVAL = OMP_NUM_THREADS=$(THREADS) IDOL_TORCH_THREADS=$(THREADS) $(MALLOC_ENV) $(PY) -m idol_lightning.cli.evaluate
+TABLES_CLI = OMP_NUM_THREADS=$(THREADS) IDOL_TORCH_THREADS=$(THREADS) $(MALLOC_ENV) $(PY) -m idol_lightning.cli.tables
 DATA_CLI := $(PY) -m idol_lightning.cli.data
 # Torch threads for training and evaluation: one is fastest for these small LSTMs on a shared 2-core machine.
 THREADS ?= 1
+# glibc malloc without mmap for large blocks, freed memory kept: a training step's activations (hundreds of MB for
+# the position net's 2000-sample windows) are otherwise mapped and page-faulted afresh every step (make bench:
+# docs/benchmarks.md, "Training throughput").
+MALLOC_ENV := MALLOC_MMAP_MAX_=0 MALLOC_TRIM_THRESHOLD_=17179869184
 
 .PHONY: install train test test-all data validate realism sweep bench table1-runs table1 table1-cross-device ablation-magnetometer ablation-tbptt ablation-ensemble broad broad-finetune broad-augmented position position-inputs table2 table3 table4 ablation-curriculum reproduce reproduce-tables report clean help
 
@@ -28,7 +32,7 @@ $(VENV)/.installed: pyproject.toml constraints.txt
 install: $(VENV)/.installed  ## create .venv and install the project (torch CPU first)
 
 train: install  ## main job: simulate PRESET if absent, train OrientNet, test it, print the numbers
-	OMP_NUM_THREADS=$(THREADS) IDOL_TORCH_THREADS=$(THREADS) WANDB_MODE=offline $(PY) train.py data.simulate.preset=$(PRESET) data.simulate.seed=$(SEED) $(ARGS)
+	OMP_NUM_THREADS=$(THREADS) IDOL_TORCH_THREADS=$(THREADS) $(MALLOC_ENV) WANDB_MODE=offline $(PY) train.py data.simulate.preset=$(PRESET) data.simulate.seed=$(SEED) $(ARGS)
 
 # Test processes (pytest-xdist); each test file runs in one of them, so a module's fixtures are built once.
 TEST_JOBS ?= 2
@@ -49,16 +53,24 @@ realism: install  ## regenerate the simulator realism figures of the README (doc
 	$(DATA_CLI) realism --root $(DATA) --out docs/figures --field-models
 
 sweep: install  ## a named multirun sweep from sweeps/, e.g. make sweep SWEEP=orientnet_lr
-	OMP_NUM_THREADS=$(THREADS) IDOL_TORCH_THREADS=$(THREADS) WANDB_MODE=offline $(PY) train.py -m --config-dir sweeps +sweep=$(SWEEP) $(ARGS)
+	OMP_NUM_THREADS=$(THREADS) IDOL_TORCH_THREADS=$(THREADS) $(MALLOC_ENV) WANDB_MODE=offline $(PY) train.py -m --config-dir sweeps +sweep=$(SWEEP) $(ARGS)
 
-TRAIN = OMP_NUM_THREADS=$(THREADS) IDOL_TORCH_THREADS=$(THREADS) WANDB_MODE=offline $(PY) train.py
+TRAIN = OMP_NUM_THREADS=$(THREADS) IDOL_TORCH_THREADS=$(THREADS) $(MALLOC_ENV) WANDB_MODE=offline $(PY) train.py
 BUILDINGS ?= b1 b2 b3
 FORCE ?=
+# LAUNCHER=cell_local | cell_slurm (conf/hydra/launcher/): every training cell runs as one submitit job (on this
+# machine, or one SLURM job per cell), LAUNCHER_ARGS its hydra.launcher.* overrides (docs/experiments.md).
+LAUNCHER ?=
+LAUNCHER_ARGS ?=
+# resume=true: an interrupted cell continues from its folder's last.ckpt (FORCE=1 starts it afresh).
+RESUME = $(if $(FORCE),,resume=true)
 # $(call train_cell_at,FOLDER,OVERRIDES): one training run into FOLDER, skipped when FOLDER/status.json says
-# it completed (FORCE=1 trains again); a failed run stops make with its exit status.
+# it completed (FORCE=1 trains again); a failed run (or a launcher job that did not complete) stops make.
 define train_cell_at
 if [ -z "$(FORCE)" ] && grep -qs '"completed"' $(1)/status.json; then echo "$(1): trained already (FORCE=1 trains again)"; \
-else $(TRAIN) $(2) hydra.run.dir=$(1) $(ARGS) || exit $$?; fi
+elif [ -z "$(LAUNCHER)" ]; then $(TRAIN) $(2) hydra.run.dir=$(1) $(RESUME) $(ARGS) || exit $$?; \
+else $(TRAIN) -m hydra/launcher=$(LAUNCHER) $(LAUNCHER_ARGS) $(2) hydra.sweep.dir=$(1) hydra.sweep.subdir=. $(RESUME) $(ARGS) \
+  && grep -qs '"completed"' $(1)/status.json || { echo "$(1): the $(LAUNCHER) job did not complete ($(1)/status.json, $(1)/.submitit)" >&2; exit 1; }; fi
 endef
 # $(call train_cell,FOLDER,OVERRIDES): train_cell_at on the simulator's PRESET and SEED.
 train_cell = $(call train_cell_at,$(1),$(2) data.simulate.preset=$(PRESET) data.simulate.seed=$(SEED))
@@ -135,7 +147,7 @@ ablation-ensemble: $(ENSEMBLE_CELLS)  ## a deep ensemble of two OrientNets (Tabl
 	$(TABLES_CLI) --spec conf/tables/ablation_ensemble.yaml --orientnet-runs $(T1)/orientnet --out $(T1)/ablation_ensemble
 
 broad: install  ## the Table-1 comparison on real BROAD recordings (outputs/broad; trials in $$BROAD_ROOT or data/broad, docs/data.md)
-	OMP_NUM_THREADS=$(THREADS) IDOL_TORCH_THREADS=$(THREADS) WANDB_MODE=offline $(PY) train.py +experiment=orientnet_broad hydra.run.dir=outputs/broad/orientnet $(ARGS)
+	OMP_NUM_THREADS=$(THREADS) IDOL_TORCH_THREADS=$(THREADS) $(MALLOC_ENV) WANDB_MODE=offline $(PY) train.py +experiment=orientnet_broad hydra.run.dir=outputs/broad/orientnet $(ARGS)
 	$(EVAL) table1 --orientnet-runs outputs/broad/orientnet --out outputs/broad
 
 # The simulator-pretrained OrientNet that broad-finetune starts from: the best epoch of Table 1's paper-scale building-1 run.
@@ -225,8 +237,8 @@ report: install  ## REPORT.md of PRESET from the tables make reproduce wrote (ou
 	$(EVAL) report --preset $(PRESET) --out $(REPORT_DIR)/REPORT.md --wall-times $(REPORT_DIR)/wall_times.jsonl
 	@if [ "$(PRESET)" = mini ]; then rm -rf docs/report_figures && cp -r $(REPORT_DIR)/REPORT.md $(REPORT_DIR)/report_figures docs/ && echo "copied to docs/REPORT.md"; fi
 
-bench: install  ## speed benchmarks against docs/benchmarks.md (simulates PRESET in a temp dir, prints a table)
-	$(PY) benchmarks/bench.py --preset $(PRESET) $(ARGS)
+bench: install  ## speed benchmarks against docs/benchmarks.md (simulates PRESET in a temp dir, prints a table; ARGS="--only training": the training throughput alone)
+	$(MALLOC_ENV) $(PY) benchmarks/bench.py --preset $(PRESET) $(ARGS)
 
 clean:  ## remove run outputs (keeps data and .venv)
 	rm -rf outputs multirun

@@ -18,14 +18,11 @@ Usage: ``python benchmarks/bench.py [--preset mini] [--seed 0] [--threads 2] [--
 from __future__ import annotations
 
 import argparse
-import copy
 import functools
-import logging
 import os
 import platform
 import tempfile
 import time
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Optional
@@ -39,7 +36,6 @@ from rich.table import Table
 from idol_lightning.calibration.magnetometer import MagCalibration
 from idol_lightning.data.idol_reader import read_idol_root
 from idol_lightning.data.features import world_frame_inputs
-from idol_lightning.data.position_datamodule import PositionDataModule
 from idol_lightning.data.simulator import simulate_dataset
 from idol_lightning.data.trajectory import Trajectory
 from idol_lightning.evaluation.predictions import prediction_path, write_prediction
@@ -49,7 +45,7 @@ from idol_lightning.inference import OrientationPredictor, PipelinePredictor, Po
 from idol_lightning.models.orientnet import OrientNet
 from idol_lightning.models.position_net import PositionNet
 from idol_lightning.modules.orientation_module import OrientationModule
-from idol_lightning.modules.position_module import PositionModule, masked_window_mse
+from idol_lightning.modules.position_module import PositionModule
 from idol_lightning.onnx_inference import BACKENDS
 
 RATE_HZ = 100.0
@@ -58,9 +54,10 @@ SIMULATOR_TARGET = 20 * 3600 / 120.0  # s of data per s: 20 h in under 2 minutes
 OFFLINE_TARGET = 20_000.0  # s of data per s, batched offline evaluation on 2 cores
 STREAMING_TARGET_MS = 3.0  # ms per 1 s of data, batch 1, one thread
 TRAINING_OVERHEAD_TARGET_PCT = 20.0  # % step time of Lightning's loop over a bare-torch one
+ROOFLINE_TARGET_PCT = 50.0  # % of the one-thread GEMM rate a training step's FLOPs should run at
+GEMM_TEXT = "2048 × 2048 float32"
 PAPER_STREAMING_MS = 65.0  # ms per 1 s of data, the paper's forward time (Threadripper 1920X)
 BATCH = 64  # trajectories per batch (the paper's batch size)
-TRAIN_STEPS = {100: 10, 2000: 2}  # sequence length → timed training steps per path (after 1 warm-up step)
 STREAM_WINDOWS = (2000, 100)  # position-net test windows streamed: the curriculum's end, the short drop-back
 REFERENCE_STEPS = 100  # steps timed on the EKF's slow reference path
 
@@ -306,74 +303,37 @@ def bench_position_baselines(traj: Trajectory, seconds: float) -> list[Row]:
     return rows
 
 
-class StepTimer(L.Callback):
-    """Wall and thread CPU time at the end of every training batch: differences between consecutive
-    marks are whole steps of Lightning's loop (fetching the batch from the loader included)."""
+def bench_training(root: Path, repeats: int) -> list[Row]:
+    """Every position model's training step against a bare-torch loop of the same work and the CPU
+    roofline (:mod:`training_throughput`), one thread; then the paper-scale training cost."""
+    from training_throughput import measure_all, paper_training_s
 
-    def __init__(self) -> None:
-        self.marks: list[tuple[float, float]] = []
-
-    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx) -> None:
-        self.marks.append((time.perf_counter(), time.thread_time()))
+    with tempfile.TemporaryDirectory(prefix="idol-bench-train-") as out:
+        gemm, results = measure_all(root, Path(out), repeats=repeats, log=lambda _: None)
+    return training_rows(gemm, results, paper_training_s(results))
 
 
-def bench_training(root: Path) -> list[Row]:
-    """The position net's training step (paper size, batch 64, Adam 1e-3, one torch thread) at the
-    sequence lengths of ``TRAIN_STEPS``: ``PositionModule.training_step`` through a real Lightning
-    ``Trainer.fit`` on a ``PositionDataModule`` (its loader, logging and optimiser loop) against a
-    bare-torch loop of the same network, batches and optimiser. Step times are medians over the timed
-    steps, the first step of each path is a warm-up."""
-    torch.set_num_threads(1)
-    logging.getLogger("lightning.pytorch").setLevel(logging.WARNING)
-    dm = PositionDataModule(str(root), buildings=(1,), fit_splits=("train", "known"), test_splits=("unknown",),
-                            val_fraction=0.0, window=min(TRAIN_STEPS), stride=10, batch_size=BATCH)
-    dm.setup("fit")
-    rows = []
-    for length, steps in TRAIN_STEPS.items():
-        dm.set_train_window(length)
-        batches = [b for _, b in zip(range(steps + 1), dm.train_dataloader())]
-        steps = len(batches) - 1
-        where = f"length {length}, batch {BATCH}, {steps} steps, 1 thread"
-        if steps < 1:
-            rows.append(Row("position-net training", f"{where}: too few training windows", float("nan"), "%"))
-            continue
-        torch.manual_seed(0)
-        net = PositionNet()
+def training_rows(gemm: float, results, paper: dict[str, float]) -> list[Row]:
+    """The rows of :func:`bench_training` (the GEMM rate, per model the Lightning / bare-torch ratio,
+    the % of the roofline of each loop, and the paper-scale cost)."""
+    from training_throughput import PAPER_HOURS_PER_BUILDING, spread
 
-        bare = copy.deepcopy(net)
-        optimizer = torch.optim.Adam(bare.parameters(), lr=1e-3)
-        marks = []
-        for batch in batches:
-            optimizer.zero_grad()
-            loss = masked_window_mse(bare.relative_positions(batch["x"], batch["dt"]), batch["p"], batch["mask"])
-            loss.backward()
-            optimizer.step()
-            marks.append((time.perf_counter(), time.thread_time()))
-
-        module = PositionModule(net=copy.deepcopy(net), optimizer=functools.partial(torch.optim.Adam, lr=1e-3))
-        timer = StepTimer()
-        trainer = L.Trainer(accelerator="cpu", devices=1, max_epochs=1, limit_train_batches=steps + 1,
-                            limit_val_batches=0, num_sanity_val_steps=0, logger=False, enable_checkpointing=False,
-                            enable_progress_bar=False, enable_model_summary=False, callbacks=[timer])
-        with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", message=".*does not have many workers.*")
-            warnings.filterwarnings("ignore", message=".*LeafSpec.*")  # Lightning's, on torch's pytree
-            trainer.fit(module, datamodule=dm)
-
-        def median_step(m):
-            d = np.diff(np.array(m), axis=0)
-            return np.median(d[:, 0]), np.median(d[:, 1])
-
-        (bare_wall, bare_cpu), (fw_wall, fw_cpu) = median_step(marks), median_step(timer.marks)
+    rows = [Row("training roofline", f"torch.matmul {GEMM_TEXT}, 1 thread, the best of 5 (before and after)",
+                gemm / 1e9, "GFLOP/s", target_note="the roofline below")]
+    for r in results:
+        where = (f"{r.case.name}: window {r.window}, batch {r.batch}, {r.steps} steps × {len(r.bare)} repeats, "
+                 f"1 thread, {r.flops_per_step / 1e9:.2f} GFLOP per step" + (f" ({r.note})" if r.note else ""))
         rows += [
-            Row("position-net training", f"{where}: Lightning {1e3 * fw_wall:.0f} ms vs bare torch "
-                f"{1e3 * bare_wall:.0f} ms per step, wall: overhead", 100 * (fw_wall / bare_wall - 1), "%",
-                TRAINING_OVERHEAD_TARGET_PCT, higher_is_better=False,
-                cpu_share=(fw_cpu + bare_cpu) / (fw_wall + bare_wall)),
-            Row("position-net training", f"{where}: Lightning {1e3 * fw_cpu:.0f} ms vs bare torch "
-                f"{1e3 * bare_cpu:.0f} ms per step, CPU time: overhead", 100 * (fw_cpu / bare_cpu - 1), "%",
-                TRAINING_OVERHEAD_TARGET_PCT, higher_is_better=False),
+            Row("training throughput", f"{where}: bare torch {spread(r.bare)} samples/s, Lightning "
+                f"{spread(r.lightning)} (medians of the repeats: ratio)", r.ratio, "Lightning / bare torch",
+                1.0 / (1.0 + TRAINING_OVERHEAD_TARGET_PCT / 100.0), target_note="overhead ≤ 20 %"),
+            Row("training roofline", f"{r.case.name}: Lightning {r.rate('lightning'):,.0f} samples/s "
+                f"(bare torch {r.roofline_pct(gemm, 'bare'):.0f} %)", r.roofline_pct(gemm), "% of GEMM rate",
+                ROOFLINE_TARGET_PCT),
         ]
+    for name, seconds in paper.items():
+        rows.append(Row("paper-scale training", f"{name}: {PAPER_HOURS_PER_BUILDING:g} h of fit data per building, "
+                        f"the experiment's epochs and stride, Lightning's rate", seconds / 3600, "h per building"))
     return rows
 
 
@@ -415,6 +375,28 @@ def print_table(rows: list[Row], console: Console) -> None:
                   "had the CPU part of the time and the wall-clock numbers are pessimistic.")
 
 
+def other_sections(root: Path, args: argparse.Namespace) -> list[Row]:
+    """The sections after the simulator but for training (reader, OrientNet and EKF, streaming,
+    position baselines' inference, scorer), on the simulated ``root``."""
+    console = Console()
+    with console.status("reading"):
+        trajectories, reader = bench_reader(root)
+    predictor = make_predictor(trajectories)
+    batch = [t.slice(0, int(args.seconds * RATE_HZ)) for t in trajectories[:BATCH]]
+    with console.status("OrientNet and EKF, batched"):
+        offline, outputs, threads_used = bench_offline(predictor, batch, args.threads)
+    reader.target = max(r.value for r in offline if r.section == "OrientNet batched")
+    with console.status("streaming"):
+        streaming = bench_streaming(predictor, max(trajectories, key=len), args.seconds)
+    with console.status("streaming full pipeline"):
+        pipeline = bench_streaming_pipeline(predictor, max(trajectories, key=len), args.seconds)
+    with console.status("position baselines"):
+        baselines = bench_position_baselines(max(trajectories, key=len), args.seconds)
+    with tempfile.TemporaryDirectory(prefix="idol-bench-pred-") as tmp, console.status("scoring"):
+        scorer = bench_scorer(batch, outputs, Path(tmp) / "predictions", threads_used)
+    return [reader, *offline, *streaming, *pipeline, *baselines, scorer]
+
+
 def main(argv: Optional[list[str]] = None) -> list[Row]:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--preset", default="mini", help="simulator preset to time and to run the rest on")
@@ -422,6 +404,9 @@ def main(argv: Optional[list[str]] = None) -> list[Row]:
     parser.add_argument("--threads", type=int, default=2, help="torch threads for the batched sections")
     parser.add_argument("--seconds", type=float, default=120.0,
                         help="s of each trajectory (up to %d of them) used after the reader" % BATCH)
+    parser.add_argument("--train-repeats", type=int, default=3,
+                        help="alternations of the bare-torch and Lightning training loops per model")
+    parser.add_argument("--only", choices=("training",), default=None, help="run one section only")
     args = parser.parse_args(argv)
     console = Console()
     if not console.is_terminal:  # e.g. piped to a file: do not wrap the table at 80 columns
@@ -436,26 +421,13 @@ def main(argv: Optional[list[str]] = None) -> list[Row]:
             root = Path(tmp) / f"sim-{args.preset}"
             with console.status("simulating"):
                 simulator = bench_simulator(root, args.preset, args.seed)
-            with console.status("reading"):
-                trajectories, reader = bench_reader(root)
-            predictor = make_predictor(trajectories)
-            batch = [t.slice(0, int(args.seconds * RATE_HZ)) for t in trajectories[:BATCH]]
-            with console.status("OrientNet and EKF, batched"):
-                offline, outputs, threads_used = bench_offline(predictor, batch, args.threads)
-            reader.target = max(r.value for r in offline if r.section == "OrientNet batched")
-            with console.status("streaming"):
-                streaming = bench_streaming(predictor, max(trajectories, key=len), args.seconds)
-            with console.status("streaming full pipeline"):
-                pipeline = bench_streaming_pipeline(predictor, max(trajectories, key=len), args.seconds)
-            with console.status("position baselines"):
-                baselines = bench_position_baselines(max(trajectories, key=len), args.seconds)
-            with console.status("position-net training"):
-                training = bench_training(root)
-            with console.status("scoring"):
-                scorer = bench_scorer(batch, outputs, Path(tmp) / "predictions", threads_used)
+            if args.only == "training":
+                with console.status("position-model training"):
+                    rows = [simulator, *bench_training(root, args.train_repeats)]
+            else:
+                rows = [simulator, *other_sections(root, args), *bench_training(root, args.train_repeats)]
     finally:
         torch.set_num_threads(threads)
-    rows = [simulator, reader, *offline, *streaming, *pipeline, *baselines, *training, scorer]
     print_table(rows, console)
     return rows
 

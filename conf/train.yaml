@@ -22,3 +22,5 @@ seed: 42
 train: true
 test: true           # evaluate the best checkpoint on the test trajectories after training
 ckpt_path: null      # a checkpoint to resume from; "last" resumes from this run folder's last.ckpt
+resume: false        # true: a run folder whose status.json says completed is skipped, else its last.ckpt (if
+                     # any) is resumed: the rule of make's cells and of one-job-per-cell launchers (docs/experiments.md)

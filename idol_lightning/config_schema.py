@@ -48,6 +48,7 @@ class RunSchema:
     seed: int
     tags: list
     ckpt_path: Optional[str] = None
+    resume: bool = False
     train: bool = True
     test: bool = True
     optimized_metric: Optional[str] = None

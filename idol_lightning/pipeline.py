@@ -41,6 +41,19 @@ def resolve_ckpt_path(ckpt_path: Optional[str], output_dir: Path, log_dir: Path,
     return str(earlier[-1])
 
 
+def resumed_ckpt_path(cfg: DictConfig, output_dir: Path) -> Optional[str]:
+    """The checkpoint ``train`` starts from: ``ckpt_path`` when set (:func:`resolve_ckpt_path`), else
+    with ``resume=true`` this run folder's ``checkpoints/last.ckpt`` when there is one (an interrupted
+    cell goes on), else None (from scratch)."""
+    if cfg.get("ckpt_path") not in (None, "") or not cfg.get("resume", False):
+        return resolve_ckpt_path(cfg.get("ckpt_path"), output_dir, Path(cfg.paths.log_dir), cfg.task_name)
+    own = output_dir / "checkpoints" / "last.ckpt"
+    if own.is_file():
+        log.info("resume=true: continuing from %s", own)
+        return str(own)
+    return None
+
+
 def _with_prediction_writer(callbacks: list[L.Callback], output_dir: Path) -> list[L.Callback]:
     """``callbacks`` with a :class:`PredictionWriter` to ``<output_dir>/predictions`` when they have none
     (``callbacks=none``): the test stage scores the files it writes (:func:`_evaluate`)."""
@@ -143,7 +156,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
             meta = write_run_metadata(cfg, output_dir, Path(cfg.data.root))
             _log_config(trainer, cfg, meta)
         datamodule.setup("fit")  # reads and splits the data: a bad or empty split fails here
-        ckpt_path = resolve_ckpt_path(cfg.get("ckpt_path"), output_dir, Path(cfg.paths.log_dir), cfg.task_name)
+        ckpt_path = resumed_ckpt_path(cfg, output_dir)
         metrics: dict[str, Any] = {}
         if cfg.get("train", True):
             trainer.fit(module, datamodule=datamodule, ckpt_path=ckpt_path)

@@ -10,6 +10,8 @@ minimising, -inf when maximising) so that the sweep goes on.
 
 Every finished run (single or trial) writes ``status.json`` in its folder: ``"completed"``, its
 overrides, objective and wall time ``wall_s`` (s); ``make reproduce`` skips the runs that have one.
+With ``resume=true`` the run itself does so (a launcher's job per cell, docs/experiments.md) and
+otherwise resumes its folder's ``last.ckpt`` when there is one.
 """
 from __future__ import annotations
 
@@ -48,6 +50,15 @@ def _worst_objective() -> float:
     return -math.inf if str(direction).lower().startswith("max") else math.inf
 
 
+def completed_status(job_dir: Path) -> dict[str, Any] | None:
+    """``<job_dir>/status.json`` when it says completed, else None (absent, failed or unreadable)."""
+    try:
+        status = json.loads((job_dir / "status.json").read_text())
+    except (OSError, ValueError):
+        return None
+    return status if isinstance(status, dict) and status.get("status") == "completed" else None
+
+
 def write_status(job_dir: Path, status: str, **fields: Any) -> None:
     """Write ``<job_dir>/status.json`` (``{"status": ..., **fields}``; non-finite numbers as null)."""
     clean = {k: None if isinstance(v, float) and not math.isfinite(v) else v for k, v in fields.items()}
@@ -69,6 +80,10 @@ def main(cfg: DictConfig) -> float | None:
     hydra_cfg = HydraConfig.get()
     job_dir = Path(hydra_cfg.runtime.output_dir)
     overrides = list(hydra_cfg.overrides.task)
+    done = completed_status(job_dir) if cfg.get("resume", False) else None
+    if done is not None:
+        log.info("%s: completed already (status.json); resume=true skips it", job_dir)
+        return done.get("objective")
     try:
         metrics = train(cfg)
     except SIGTERMException:

@@ -65,8 +65,8 @@ def network_from(net: Optional[nn.Module], net_config: Optional[dict], net_cls: 
 
 
 class PositionTaskModule(L.LightningModule):
-    """Base of the position modules: subclasses build their network, write ``training_step`` and
-    :meth:`trajectory_positions`; ``optimizer`` / ``scheduler`` are partial factories (config)."""
+    """Base of the position modules: subclasses build their network, write :meth:`training_loss`,
+    ``training_step`` and :meth:`trajectory_positions`; ``optimizer`` / ``scheduler`` are partial factories (config)."""
 
     def __init__(self, optimizer: Optional[Callable[..., torch.optim.Optimizer]] = None,
                  scheduler: Optional[Callable[..., Any]] = None) -> None:
@@ -84,6 +84,11 @@ class PositionTaskModule(L.LightningModule):
         (:func:`~idol_lightning.data.features.world_frame_inputs`), ``dt (N,)`` s with
         ``dt[k] = t_k − t_{k−1}``; ``heading0`` rad the initial walking direction
         (:func:`initial_heading`), for models that integrate heading changes."""
+        raise NotImplementedError
+
+    def training_loss(self, batch: dict) -> torch.Tensor:
+        """The loss of one training batch, plain torch without logging (``training_step`` logs it;
+        ``make bench`` times it in a bare-torch loop against Lightning's)."""
         raise NotImplementedError
 
     def log_train_loss(self, loss: torch.Tensor, batch_size: int) -> None:

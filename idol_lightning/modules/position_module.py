@@ -74,9 +74,13 @@ class PositionModule(PositionTaskModule):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.net(x)
 
-    def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
+    def training_loss(self, batch: dict) -> torch.Tensor:
+        """The batch's window MSE (m², :func:`masked_window_mse`)."""
         rel_hat = self.net.relative_positions(batch["x"], batch["dt"])
-        loss = masked_window_mse(rel_hat, batch["p"], batch["mask"])
+        return masked_window_mse(rel_hat, batch["p"], batch["mask"])
+
+    def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
+        loss = self.training_loss(batch)
         self.log_train_loss(loss, batch["x"].shape[0])
         return loss
 

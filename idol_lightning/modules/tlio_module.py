@@ -111,7 +111,9 @@ class TlioModule(PositionTaskModule):
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         return self.net(x)
 
-    def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
+    def training_losses(self, batch: dict) -> tuple[torch.Tensor, torch.Tensor]:
+        """The batch's displacement MSE (m²) and Gaussian NLL, after the yaw augmentation when
+        ``yaw_augmentation``; windows with an invalid sample are left out."""
         x, pos, mask = batch["x"], batch["p"], batch["mask"]
         if x.shape[1] != self.net.window:
             raise ConfigError(f"TlioModule: training windows of {x.shape[1]} samples, the network takes "
@@ -125,10 +127,18 @@ class TlioModule(PositionTaskModule):
             x, pos = random_yaw(x, pos)
         target = pos[:, -1] - pos[:, 0]
         d_hat, log_sigma = self.net(x)
-        mse, nll = masked_losses(d_hat[:, :self.axes], log_sigma[:, :self.axes], target, mask.all(dim=1))
+        return masked_losses(d_hat[:, :self.axes], log_sigma[:, :self.axes], target, mask.all(dim=1))
+
+    def training_loss(self, batch: dict) -> torch.Tensor:
+        """The loss of the current epoch's phase: the MSE, then the NLL (:meth:`uses_likelihood`)."""
+        mse, nll = self.training_losses(batch)
+        return nll if self.uses_likelihood(self.current_epoch) else mse
+
+    def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
+        mse, nll = self.training_losses(batch)
         likelihood = self.uses_likelihood(self.current_epoch)
         loss = nll if likelihood else mse
-        batch_size = x.shape[0]
+        batch_size = batch["x"].shape[0]
         self.log_train_loss(loss, batch_size)
         self.log("train/mse", mse, on_step=False, on_epoch=True, batch_size=batch_size)
         self.log("train/nll", nll, on_step=False, on_epoch=True, batch_size=batch_size)
