@@ -6,14 +6,16 @@ used for the rest), the orientation EKF (fast path, and the differentiable refer
 comparison), OrientNet + EKF batched and one trajectory at a time, streaming OrientNet + EKF at
 batch 1 on one thread in 1 s chunks, the streaming full pipeline (OrientNet + EKF + position net,
 ``PipelineStream``) likewise (networks in ONNX Runtime, the streams' default, and once in torch for
-comparison), the position net's training step through Lightning against a bare-torch
-loop (sequence lengths 100 and 2000, batch 64, one thread), the learned position baselines' inference
-(IONet, RoNIN-LSTM / TCN / ResNet, TLIO's network) and TLIO's filter per IMU sample, and the scorer. The sections after the
+comparison), the learned position baselines' inference (IONet, RoNIN-LSTM / TCN / ResNet, TLIO's
+network) and TLIO's filter per IMU sample, the scorer, and every position model's training step
+through Lightning against a bare-torch loop of the same work and the one-thread GEMM roofline, with
+the paper-scale training cost that follows (:mod:`training_throughput`). The sections after the
 reader use the first ``--seconds`` of up to 64 trajectories. The networks are untrained ones of the
 paper's size (weights do not change their speed). Every row prints what was measured, the target
 and whether it is met; nothing is asserted.
 
-Usage: ``python benchmarks/bench.py [--preset mini] [--seed 0] [--threads 2] [--seconds 120]``
+Usage: ``python benchmarks/bench.py [--preset mini] [--seed 0] [--threads 2] [--seconds 120]
+[--train-repeats 3] [--only training]``
 """
 from __future__ import annotations
 
@@ -356,7 +358,9 @@ def machine() -> str:
     except (OSError, StopIteration):
         pass
     load = f", load average {os.getloadavg()[0]:.1f}" if hasattr(os, "getloadavg") else ""
-    return f"{cpu}, {os.cpu_count()} CPUs{load}; torch {torch.__version__}, numpy {np.__version__}"
+    malloc = " ".join(f"{k}={os.environ[k]}" for k in ("MALLOC_MMAP_MAX_", "MALLOC_TRIM_THRESHOLD_") if k in os.environ)
+    return (f"{cpu}, {os.cpu_count()} CPUs{load}; torch {torch.__version__}, numpy {np.__version__}; "
+            f"glibc malloc: {malloc or 'defaults'}")
 
 
 def print_table(rows: list[Row], console: Console) -> None:

@@ -44,7 +44,7 @@ from torch.utils.flop_counter import FlopCounterMode
 
 RATE_HZ = 100.0
 PAPER_HOURS_PER_BUILDING = 6.0  # h of fit data per building at paper scale (the paper's ≈ 6 h per building)
-TARGET_SAMPLES = 400_000  # samples of data per timed loop (steps = this / (batch · window), at least MIN_STEPS)
+TARGET_SAMPLES = 250_000  # samples of data per timed loop (steps = this / (batch · window), at least MIN_STEPS)
 MIN_STEPS = 3
 GEMM_SIZE = 2048
 

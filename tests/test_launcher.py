@@ -81,7 +81,8 @@ def test_two_cells_through_submitit_local_complete_then_skip_and_resume(tmp_path
     jobs = [sweep / "0", sweep / "1"]
     for job in jobs:
         assert completed_status(job) is not None, (job, list(job.iterdir()))
-        assert (job / "checkpoints" / "last.ckpt").is_file() and list((job / ".submitit").glob("*/*_log.out"))
+        assert (job / "checkpoints" / "last.ckpt").is_file()
+    assert len(list((sweep / ".submitit").glob("*/*_log.out"))) == 2  # one submitit job per cell
     stamps = [(job / "status.json").stat().st_mtime_ns for job in jobs]
 
     again = _train(args, env)
@@ -94,8 +95,8 @@ def test_two_cells_through_submitit_local_complete_then_skip_and_resume(tmp_path
     assert resumed.returncode == 0, resumed.stderr[-3000:]
     assert (jobs[0] / "status.json").stat().st_mtime_ns == stamps[0]
     assert completed_status(jobs[1]) is not None
-    logs = "".join(p.read_text() for p in (jobs[1] / ".submitit").glob("*/*_log.*"))
-    assert "resume=true: continuing from" in logs
+    logs = "".join(p.read_text() for p in (sweep / ".submitit").glob("*/*_log.*"))
+    assert f"resume=true: continuing from {jobs[1] / 'checkpoints' / 'last.ckpt'}" in logs
     assert torch.load(jobs[1] / "checkpoints" / "last.ckpt", weights_only=False)["global_step"] == 2 * steps
     assert json.loads((jobs[1] / "status.json").read_text())["status"] == "completed"
 
