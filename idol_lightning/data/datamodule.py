@@ -5,8 +5,10 @@ Selection: ``buildings`` and the ``fit_splits``/``test_splits`` folders (the ``b
 and 3 have no ``train/`` folder), its *recordings* are divided deterministically by name: every
 ``round(1 / test_fraction)``-th goes to test (at least one of two or more). Validation recordings are
 taken the same way from the fit set. Files that are pieces of one recording (metadata ``source``, the
-pieces a reader split a file into, or files of one subject that start together or follow each other
-within :data:`CONTIGUOUS_S`) always land on the same side, so validation is not optimistic. An
+pieces a reader split a file into; without ``source``, files of one subject where one starts within
+:data:`CONTIGUOUS_S` of the other's end, never files that merely start at the same time) always land
+on the same side, so validation is not optimistic. ``setup`` logs the validation set's size (files,
+minutes) and warns below :data:`MIN_VALIDATION_MIN`. An
 empty validation or test split stops the run in ``setup``, naming the split and what to change
 (``val_fraction=0`` asks for no validation split: the first fit trajectory is validated then).
 The magnetometer calibration (ellipsoid fit) is fitted once per building on the
@@ -61,6 +63,25 @@ def _plain(value: Any) -> Any:
 CALIBRATION_MODES = ("auto", "all", "recording", "none")
 #: s; files of one subject whose recordings follow each other within this are pieces of one recording.
 CONTIGUOUS_S = 1.0
+#: min; a validation set shorter than this gets a warning (the EKF and checkpoints are chosen on it).
+MIN_VALIDATION_MIN = 5.0
+
+
+def _follows(a: Trajectory, b: Trajectory) -> bool:
+    """True when ``b`` starts within :data:`CONTIGUOUS_S` of ``a``'s end and after ``a``'s start
+    (equal starts are not contiguity: many datasets start every file at t = 0)."""
+    return abs(b.t[0] - a.t[-1]) < CONTIGUOUS_S and b.t[0] - a.t[0] >= CONTIGUOUS_S
+
+
+def _same_recording(a: Trajectory, b: Trajectory) -> bool:
+    """Whether ``a`` and ``b`` are pieces of one recording: one file split by the reader; where the
+    metadata gives ``source`` (for either), that alone; else files of one subject where one
+    follows the other (:func:`_follows`)."""
+    if a.meta.source == b.meta.source:
+        return True
+    if a.meta.recording is not None or b.meta.recording is not None:
+        return a.meta.recording == b.meta.recording
+    return a.meta.subject is not None and a.meta.subject == b.meta.subject and (_follows(a, b) or _follows(b, a))
 
 
 def _recordings(trajectories: list[Trajectory]) -> list[list[Trajectory]]:
@@ -76,12 +97,7 @@ def _recordings(trajectories: list[Trajectory]) -> list[list[Trajectory]]:
     for i, a in enumerate(trajectories):
         for j in range(i):
             b = trajectories[j]
-            same_source = a.meta.source == b.meta.source or (
-                a.meta.recording is not None and a.meta.recording == b.meta.recording)
-            same_subject = a.meta.subject is not None and a.meta.subject == b.meta.subject and (
-                abs(a.t[0] - b.t[0]) < CONTIGUOUS_S or abs(a.t[0] - b.t[-1]) < CONTIGUOUS_S
-                or abs(b.t[0] - a.t[-1]) < CONTIGUOUS_S)
-            if a.meta.building == b.meta.building and (same_source or same_subject):
+            if a.meta.building == b.meta.building and _same_recording(a, b):
                 parent[find(i)] = find(j)
     groups: dict[int, list[Trajectory]] = {}
     for i, traj in enumerate(trajectories):
@@ -212,11 +228,26 @@ class OrientationDataModule(L.LightningDataModule):
         fit, self.val_trajectories = _every_kth(fit_only + shared_fit, hp.val_fraction)
         self.fit_trajectories = fit
         self._check_splits(fit_pool, test_pool)
+        self._log_validation_size()
         self._loaded = True
         if stage in ("fit", "validate", None):
             self._train_set = WindowDataset(self._arrays(fit), window=hp.window, stride=hp.stride)
             log.info("fit %d, val %d, test %d trajectories; %d training windows", len(fit),
                      len(self.val_trajectories), len(self.test_trajectories), len(self._train_set))
+
+    def _log_validation_size(self) -> None:
+        """Log the validation set's files, recordings and minutes; warn below :data:`MIN_VALIDATION_MIN`."""
+        val = self.val_trajectories
+        if not val:
+            return
+        minutes = sum(float(t.t[-1] - t.t[0]) for t in val) / 60.0
+        message = (f"validation set: {len(val)} files, {len(_recordings(val))} recordings, "
+                   f"{minutes:.1f} min")
+        if minutes < MIN_VALIDATION_MIN:
+            log.warning("%s: below %.0f min, so checkpoint and EKF choices rest on little data "
+                        "(raise data.val_fraction or add recordings)", message, MIN_VALIDATION_MIN)
+        else:
+            log.info(message)
 
     def _check_splits(self, fit_pool: list[Trajectory], test_pool: list[Trajectory]) -> None:
         """Raise :class:`DataError` naming the empty split (fit, validation, test) and what to change."""
