@@ -8,6 +8,10 @@ defaults:
 root: ${oc.env:BROAD_ROOT,${paths.data_dir}/broad}
 dataset: broad
 simulate: null
+# No site field from the simulator for real recordings (give the lab's own; docs/methods.md).
+recording_calibration:
+  site_field_uT: null
+  site_inclination_deg: null
 buildings: [null]
 fit_splits: []
 test_splits: []

@@ -7,3 +7,10 @@ defaults:
   - _self_
 root: null
 simulate: null
+# A real dataset's site field is the user's to give (the Earth field where it was recorded, e.g.
+# from the World Magnetic Model, or estimated from its undisturbed files: docs/methods.md), never
+# the simulator's: without it, a recording that is only walked stops a per-recording calibration
+# with a line naming the file and these two keys.
+recording_calibration:
+  site_field_uT: null
+  site_inclination_deg: null

@@ -121,6 +121,39 @@ def align_heading(q_est, q_gt, mask=None):
     return out.numpy() if is_numpy else out
 
 
+#: Samples (start, stop) on which :func:`fitted_yaw_rmse` fits its yaw: 5–10 s at 100 Hz, after the
+#: filters settle (the convention of the Tyrex benchmark's IDOL-layout README, Michel et al. 2018).
+FIT_YAW_SAMPLES = (500, 1000)
+
+
+def fitted_yaw_rmse(q_est, q_gt, fit: tuple[int, int] = FIT_YAW_SAMPLES) -> float:
+    """Angle RMSE (rad) of one file after one constant yaw offset, fitted on samples ``fit``.
+
+    ``q_est``, ``q_gt`` ``(N, 4)`` device → (own) world, scalar first. The offset is
+    :func:`heading_offset` over steps ``fit[0] ≤ i < fit[1]`` with finite values; the RMSE is then
+    taken over every step of the file where both are finite (the tilt error and any heading drift
+    outside the fit span stay in). A file with no finite step in ``fit`` raises ``ValueError``.
+    """
+    q_est, q_gt = np.asarray(q_est, dtype=np.float64), np.asarray(q_gt, dtype=np.float64)
+    finite = np.isfinite(q_est).all(-1) & np.isfinite(q_gt).all(-1)
+    span = np.zeros(len(q_est), dtype=bool)
+    span[fit[0]:fit[1]] = True
+    if not (span & finite).any():
+        raise ValueError(f"no finite step in samples [{fit[0]}, {fit[1]}) of a {len(q_est)}-sample file to fit "
+                         f"the yaw offset on")
+    aligned = align_heading(q_est, q_gt, span & finite)
+    return float(orientation_rmse(aligned[finite], q_gt[finite]))
+
+
+def per_file_summary(rmse, samples) -> dict[str, float]:
+    """``{"mean": mean of per-file RMSE, "pooled": sqrt(Σ nᵢ·RMSEᵢ² / Σ nᵢ)}`` (rad) for per-file
+    ``rmse`` and the ``samples`` each was taken over (the duration-weighted pooled RMSE at one rate)."""
+    rmse, n = np.asarray(rmse, dtype=np.float64), np.asarray(samples, dtype=np.float64)
+    if rmse.shape != n.shape or rmse.size == 0:
+        raise ValueError(f"{rmse.size} RMSE values for {n.size} sample counts")
+    return {"mean": float(rmse.mean()), "pooled": float(np.sqrt((n * rmse**2).sum() / n.sum()))}
+
+
 class OrientationRMSE(Metric):
     """``sqrt(mean |q_gt ⊟ q̂|²)`` (rad) pooled over all valid steps of all updates."""
 

@@ -1,0 +1,58 @@
+"""The Tyrex README's orientation convention: one yaw per file fitted on samples 500–1000, angle RMSE
+over the whole file, mean of per-file RMSE and the pooled RMSE (issue 22)."""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from idol_lightning.metrics.orientation import fitted_yaw_rmse, per_file_summary
+
+TYREX_ROOT = Path(os.environ.get("TYREX_ROOT", Path(__file__).resolve().parents[1].parent / "shared" / "data"
+                                 / "tyrex_nexus5"))
+
+
+def _q(rotation: Rotation) -> np.ndarray:
+    return rotation.as_quat(scalar_first=True)
+
+
+def test_hand_computed_case():
+    """1200 samples, truth identity; the estimate is in a world turned by 1 rad about z, its heading
+    0.3 rad off before sample 500 and its tilt 0.1 rad off from sample 1000: the fit on 500–1000
+    finds the 1 rad exactly, so the errors are 0.3 (500 steps), 0 (500), 0.1 (200):
+    RMSE = sqrt((500·0.09 + 200·0.01) / 1200)."""
+    n = 1200
+    err = np.zeros((n, 3))
+    err[:500, 2] = 0.3
+    err[1000:, 0] = 0.1
+    q_est = _q(Rotation.from_euler("z", 1.0) * Rotation.from_rotvec(err))
+    q_gt = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
+    assert fitted_yaw_rmse(q_est, q_gt) == pytest.approx(np.sqrt((500 * 0.09 + 200 * 0.01) / 1200), abs=1e-9)
+    # fitted on the whole file instead, the offset would absorb part of the early heading error
+    assert fitted_yaw_rmse(q_est, q_gt, fit=(0, n)) < fitted_yaw_rmse(q_est, q_gt) - 0.01
+
+
+def test_a_file_without_the_fit_span_is_refused():
+    q = np.tile([1.0, 0.0, 0.0, 0.0], (400, 1))
+    with pytest.raises(ValueError, match=r"samples \[500, 1000\) of a 400-sample file"):
+        fitted_yaw_rmse(q, q)
+
+
+def test_mean_and_pooled():
+    s = per_file_summary([0.1, 0.3], [100, 300])
+    assert s["mean"] == pytest.approx(0.2) and s["pooled"] == pytest.approx(np.sqrt((1 + 27) / 400))
+
+
+@pytest.mark.skipif(not TYREX_ROOT.is_dir(), reason=f"Tyrex Nexus 5 data not at {TYREX_ROOT} (set TYREX_ROOT)")
+def test_reproduces_the_readme_rotation_vector_numbers():
+    """The dataset README's Android rotation vector row (Michel et al. 2018; mean per file, pooled)."""
+    from idol_lightning.data.idol_reader import IdolReaderConfig, read_idol_root
+
+    readme = {"train": (0.284, 0.393), "known": (0.294, 0.425), "unknown": (0.284, 0.430)}
+    for split, (mean, pooled) in readme.items():
+        trajs = read_idol_root(TYREX_ROOT, buildings=[1], splits=[split], cfg=IdolReaderConfig(extrinsic="identity"))
+        s = per_file_summary([fitted_yaw_rmse(t.q_api, t.q_gt) for t in trajs], [len(t) for t in trajs])
+        assert s["mean"] == pytest.approx(mean, abs=1.5e-3) and s["pooled"] == pytest.approx(pooled, abs=1.5e-3)
