@@ -17,6 +17,7 @@ from rich.markup import escape
 from rich.table import Table
 
 from idol_lightning.data.broad_reader import read_broad_file
+from idol_lightning.data.clipping import detect_clipping
 from idol_lightning.data.idol_reader import (
     IdolReaderConfig,
     check_subject_pools,
@@ -64,6 +65,8 @@ class Summary:
     repairs: list[tuple[str, str]] = field(default_factory=list)  # (trajectory name, note)
     errors: list[str] = field(default_factory=list)  # DataError messages (each starts with a path)
     warnings: list[str] = field(default_factory=list)  # usable, but not as intended (e.g. a sphere calibration)
+    # (file, clipped samples, samples, description) per trajectory with accelerometer saturation
+    clipping: list[tuple[str, int, int, str]] = field(default_factory=list)
 
     @property
     def ok(self) -> bool:
@@ -83,6 +86,9 @@ class Summary:
             else:
                 group.mag.append(tr.mag[::CALIBRATION_STRIDE])
             self.repairs += [(tr.meta.name, note) for note in tr.repairs]
+            clipped = detect_clipping(tr.acc)
+            if clipped.count:
+                self.clipping.append((str(tr.meta.source), clipped.count, len(tr), clipped.describe()))
 
     def fail(self, group: Optional[GroupSummary], err: DataError) -> None:
         self.errors.append(str(err))
@@ -197,6 +203,12 @@ def print_summary(summary: Summary, console: Optional[Console] = None) -> None:
             console.print(f"  {name}: {note}", markup=False, highlight=False)
         if len(summary.repairs) > MAX_REPAIRS_SHOWN:
             console.print(f"  ... and {len(summary.repairs) - MAX_REPAIRS_SHOWN} more")
+    if summary.clipping:
+        console.print(f"[yellow]accelerometer clipping:[/yellow] {sum(c[1] for c in summary.clipping)} samples in "
+                      f"{len(summary.clipping)} file{'s' if len(summary.clipping) != 1 else ''} (saturation "
+                      f"plateaus; docs/data.md):", highlight=False)
+        for source, _, _, description in summary.clipping:
+            console.print(f"  {source}: {description}", markup=False, highlight=False, soft_wrap=True)
     for warning in summary.warnings:
         console.print(f"[yellow]warning:[/yellow] {escape(warning)}", highlight=False, soft_wrap=True)
     for error in summary.errors:
