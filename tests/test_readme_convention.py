@@ -35,6 +35,37 @@ def test_hand_computed_case():
     assert fitted_yaw_rmse(q_est, q_gt, fit=(0, n)) < fitted_yaw_rmse(q_est, q_gt) - 0.01
 
 
+def test_prediction_folders_are_scored_per_file_and_per_group(tmp_path):
+    """Two files: the hand-computed case above (group A) and an exact estimate in a turned world
+    (group B); the mean is of the per-file RMSE, the pooled RMSE weighs them by samples."""
+    from idol_lightning.data.trajectory import Trajectory, TrajectoryMeta
+    from idol_lightning.evaluation.predictions import write_prediction
+    from idol_lightning.evaluation.scorer import score_fitted_yaw
+
+    trajs, n = [], {"a": 1200, "b": 1800}
+    for name, steps in n.items():
+        t = np.arange(steps) / 100.0
+        meta = TrajectoryMeta(name=f"building1/known/{name}", dataset="idol", source=tmp_path / f"{name}.feather",
+                              building=1, split="known", recording=name.upper())
+        q_gt = np.tile([1.0, 0.0, 0.0, 0.0], (steps, 1))
+        trajs.append(Trajectory(t=t, acc=np.zeros((steps, 3)), gyr=np.zeros((steps, 3)), mag=np.zeros((steps, 3)),
+                                meta=meta, q_gt=q_gt))
+        err = np.zeros((steps, 3))
+        if name == "a":
+            err[:500, 2], err[1000:, 0] = 0.3, 0.1
+        write_prediction(tmp_path / "pred" / "building1" / "known" / f"{name}.feather", t,
+                         q=_q(Rotation.from_euler("z", -2.0) * Rotation.from_rotvec(err)))
+    result = score_fitted_yaw(trajs, tmp_path / "pred", group=lambda meta: meta.recording)
+    rmse_a = np.sqrt((500 * 0.09 + 200 * 0.01) / 1200)
+    assert result["files"]["building1/known/a"]["rmse"] == pytest.approx(rmse_a, abs=1e-9)
+    assert result["files"]["building1/known/b"]["rmse"] == pytest.approx(0.0, abs=1e-7)
+    assert result["groups"]["all"]["mean"] == pytest.approx(rmse_a / 2, abs=1e-9)
+    assert result["groups"]["all"]["pooled"] == pytest.approx(rmse_a * np.sqrt(1200 / 3000), abs=1e-9)
+    assert result["groups"]["A"] == pytest.approx({"files": 1, "mean": rmse_a, "pooled": rmse_a})
+    with pytest.raises(FileNotFoundError, match="no prediction"):
+        score_fitted_yaw(trajs, tmp_path / "elsewhere")
+
+
 def test_a_file_without_the_fit_span_is_refused():
     q = np.tile([1.0, 0.0, 0.0, 0.0], (400, 1))
     with pytest.raises(ValueError, match=r"samples \[500, 1000\) of a 400-sample file"):
@@ -50,9 +81,14 @@ def test_mean_and_pooled():
 def test_reproduces_the_readme_rotation_vector_numbers():
     """The dataset README's Android rotation vector row (Michel et al. 2018; mean per file, pooled)."""
     from idol_lightning.data.idol_reader import IdolReaderConfig, read_idol_root
+    from idol_lightning.evaluation.scorer import score_fitted_yaw
 
-    readme = {"train": (0.284, 0.393), "known": (0.294, 0.425), "unknown": (0.284, 0.430)}
-    for split, (mean, pooled) in readme.items():
+    readme = {"train": (0.284, 0.393, 0.121, 0.418), "known": (0.294, 0.425, 0.122, 0.398),
+              "unknown": (0.284, 0.430, 0.100, 0.444)}  # mean (pooled), NoDist and Dist means
+    for split, (mean, pooled, nodist, dist) in readme.items():
         trajs = read_idol_root(TYREX_ROOT, buildings=[1], splits=[split], cfg=IdolReaderConfig(extrinsic="identity"))
-        s = per_file_summary([fitted_yaw_rmse(t.q_api, t.q_gt) for t in trajs], [len(t) for t in trajs])
-        assert s["mean"] == pytest.approx(mean, abs=1.5e-3) and s["pooled"] == pytest.approx(pooled, abs=1.5e-3)
+        groups = score_fitted_yaw(trajs, group=lambda m: "NoDist" if "_NoDist_" in m.recording else "Dist")["groups"]
+        assert groups["all"]["mean"] == pytest.approx(mean, abs=1.5e-3)
+        assert groups["all"]["pooled"] == pytest.approx(pooled, abs=1.5e-3)
+        assert groups["NoDist"]["mean"] == pytest.approx(nodist, abs=1.5e-3)
+        assert groups["Dist"]["mean"] == pytest.approx(dist, abs=1.5e-3)

@@ -19,7 +19,7 @@ import importlib
 import json
 import math
 from pathlib import Path
-from typing import Optional, Sequence
+from typing import Callable, Optional, Sequence
 
 import numpy as np
 import torch
@@ -46,6 +46,7 @@ from idol_lightning.metrics import (
     heading_offset,
     orientation_errors,
 )
+from idol_lightning.metrics.orientation import FIT_YAW_SAMPLES, fitted_yaw_rmse, per_file_summary
 
 # "none": predictions are in the ground truth's frame; "start": orientations aligned by the first
 # scored step's orientation and positions translated to its position; "start_yaw": as "start",
@@ -229,6 +230,51 @@ def score(trajectories: Sequence[Trajectory], pred_dir: Path, align: str = "none
         "unmatched": sorted(found - set(names)),
         "orientation_errors": {key: s.sorted_errors() for key, s in groups.items() if "orientation" in s.used},
     }
+
+
+def score_fitted_yaw(trajectories: Sequence[Trajectory], pred_dir: Optional[Path] = None,
+                     group: Optional[Callable[[TrajectoryMeta], Optional[str]]] = None,
+                     fit: tuple[int, int] = FIT_YAW_SAMPLES) -> dict:
+    """Orientation scored in the Tyrex benchmark README's convention (Michel et al. 2018): per file,
+    one yaw offset fitted on samples ``fit`` (:func:`~idol_lightning.metrics.orientation.fitted_yaw_rmse`),
+    the angle RMSE (rad) over the whole file; per group the mean of the per-file RMSE (``mean``)
+    and the pooled RMSE weighted by the files' samples (``pooled``).
+
+    ``pred_dir`` holds ``<name>.feather`` predictions (resampled onto the trajectory's timestamps);
+    None scores the phone's own orientation (``traj.q_api``). ``group`` names a trajectory's group
+    (e.g. ``"Dist"``/``"NoDist"``) beside ``all``. Returns ``{"files": {name: {"rmse", "samples",
+    "group"}}, "groups": {group: {"files", "mean", "pooled"}}}``. Raises ``FileNotFoundError`` for a
+    missing prediction and ``ValueError`` for a trajectory without the orientation to score.
+    """
+    files: dict[str, dict] = {}
+    for traj in trajectories:
+        if pred_dir is None:
+            if traj.q_api is None:
+                raise ValueError(f"{traj.meta.source}: no phone orientation (q_api) to score")
+            q = traj.q_api
+        else:
+            path = prediction_path(Path(pred_dir), traj.meta.name)
+            if not path.is_file():
+                raise FileNotFoundError(f"{path}: no prediction for {traj.meta.name}")
+            pred, _ = resample_prediction(read_prediction(path), traj.t)
+            if pred.q is None:
+                raise ValueError(f"{path}: no orientation columns")
+            q = pred.q
+        if traj.q_gt is None:
+            raise ValueError(f"{traj.meta.source}: no ground-truth orientation to score against")
+        try:
+            rmse = fitted_yaw_rmse(q, traj.q_gt, fit)
+        except ValueError as err:
+            raise ValueError(f"{traj.meta.source}: {err}") from None
+        files[traj.meta.name] = {"rmse": rmse, "samples": len(traj),
+                                 "group": None if group is None else group(traj.meta)}
+    names = [ALL] + sorted({f["group"] for f in files.values() if f["group"] is not None})
+    groups = {}
+    for key in names:
+        members = [f for f in files.values() if key == ALL or f["group"] == key]
+        groups[key] = {"files": len(members), **per_file_summary([f["rmse"] for f in members],
+                                                                 [f["samples"] for f in members])}
+    return {"files": files, "groups": groups}
 
 
 def _jsonable(value):
