@@ -64,6 +64,13 @@ def test_prediction_folders_are_scored_per_file_and_per_group(tmp_path):
     assert result["groups"]["A"] == pytest.approx({"files": 1, "mean": rmse_a, "pooled": rmse_a})
     with pytest.raises(FileNotFoundError, match="no prediction"):
         score_fitted_yaw(trajs, tmp_path / "elsewhere")
+    # the project's RMSE per group: "heading" takes one offset over the whole file (circular mean)
+    from idol_lightning.evaluation.scorer import grouped_rmse
+
+    raw = grouped_rmse(trajs, tmp_path / "pred", align="none", group=lambda meta: meta.recording)
+    assert raw["B"] == pytest.approx(2.0, abs=1e-6)  # the turned world is all error without alignment
+    aligned = grouped_rmse(trajs, tmp_path / "pred", align="heading", group=lambda meta: meta.recording)
+    assert aligned["B"] == pytest.approx(0.0, abs=1e-6) and 0.0 < aligned["A"] < 0.3
 
 
 def test_a_file_without_the_fit_span_is_refused():

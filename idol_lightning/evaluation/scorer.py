@@ -277,6 +277,32 @@ def score_fitted_yaw(trajectories: Sequence[Trajectory], pred_dir: Optional[Path
     return {"files": files, "groups": groups}
 
 
+def grouped_rmse(trajectories: Sequence[Trajectory], pred_dir: Path, align: str = "none",
+                 group: Optional[Callable[[TrajectoryMeta], Optional[str]]] = None) -> dict[str, float]:
+    """Orientation RMSE (rad) of the predictions in ``pred_dir``, pooled over the scored steps of
+    ``all`` the trajectories and of each ``group`` (e.g. Dist / NoDist), each trajectory aligned by
+    ``align`` as :func:`score` aligns it (:func:`aligned_errors`)."""
+    errors: dict[str, list[np.ndarray]] = {ALL: []}
+    for traj in trajectories:
+        path = prediction_path(Path(pred_dir), traj.meta.name)
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: no prediction for {traj.meta.name}")
+        pred, inside = resample_prediction(read_prediction(path), traj.t)
+        if pred.q is None:
+            raise ValueError(f"{path}: no orientation columns")
+        e = aligned_errors(traj, pred.q, align)[inside]
+        errors[ALL].append(e)
+        key = None if group is None else group(traj.meta)
+        if key is not None:
+            errors.setdefault(key, []).append(e)
+    out = {}
+    for key, parts in errors.items():
+        e = np.concatenate(parts)
+        e = e[np.isfinite(e)]
+        out[key] = float(np.sqrt(np.mean(e**2))) if len(e) else float("nan")
+    return out
+
+
 def _jsonable(value):
     if isinstance(value, dict):
         return {k: _jsonable(v) for k, v in value.items()}
