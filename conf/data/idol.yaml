@@ -15,3 +15,10 @@ reader:              # merged over sim.yaml's reader (docs/data.md, "Assumptions
   validation:
     long_gap: split         # a long gap (up to 15.8 s in the real files) cuts the file into pieces
     repeated_timestamps: drop
+# A real dataset's site field is the user's to give (the Earth field where it was recorded, e.g.
+# from the World Magnetic Model, or estimated from its undisturbed files: docs/methods.md), never
+# the simulator's: without it, a recording that is only walked stops a per-recording calibration
+# with a line naming the file and these two keys.
+recording_calibration:
+  site_field_uT: null
+  site_inclination_deg: null
