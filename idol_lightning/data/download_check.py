@@ -133,7 +133,6 @@ def _candidates(cfg: IdolReaderConfig, dataset: str) -> dict[str, np.ndarray]:
 
 def _check_file(name: str, pieces: list[Trajectory], q_ext: np.ndarray, group: GroupCheck) -> FileCheck:
     """Numbers of one file read into ``pieces``; adds its rate pairs to ``group``."""
-    t = np.concatenate([p.t for p in pieces])
     q_gt = np.concatenate([p.q_gt for p in pieces])
     acc = np.concatenate([p.acc for p in pieces])
     tests = [F.magnetometer_frame(p.t, p.gyr, p.mag) for p in pieces]

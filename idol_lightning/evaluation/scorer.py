@@ -33,7 +33,7 @@ from idol_lightning.evaluation.predictions import (
     read_prediction,
     resample_prediction,
 )
-from idol_lightning.metrics.alignment import ALIGN_MODES, align_to_truth
+from idol_lightning.metrics.alignment import ALIGN_MODES, align_to_truth, aligned_errors
 from idol_lightning.metrics import (
     ATE,
     DRTE,
