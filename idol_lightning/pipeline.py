@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import logging
 from pathlib import Path
-from typing import Any, Optional, Sequence
+from typing import Any, Callable, Optional, Sequence
 
 import hydra
 import lightning as L
@@ -140,11 +140,13 @@ def _run_config_callback(cfg: DictConfig) -> RunConfigInCheckpoint:
     return RunConfigInCheckpoint(restorable_groups(OmegaConf.to_container(cfg, resolve=True)))
 
 
-def train(cfg: DictConfig) -> dict[str, Any]:
+def train(cfg: DictConfig, on_fit_start: Optional[Callable[[], None]] = None) -> dict[str, Any]:
     """Fit the configured task; test the best checkpoint; return the headline metrics.
 
     The config is checked first (:func:`validate_config`): unknown keys and wrong types fail here;
     then the data are read and split, so an empty split stops the run before any training.
+    ``on_fit_start`` is called once that is done, just before fitting (train.py marks its run
+    folder running there: :mod:`idol_lightning.cli.train`).
     """
     validate_config(cfg)
     L.seed_everything(cfg.seed, workers=True)
@@ -159,6 +161,8 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         ckpt_path = resumed_ckpt_path(cfg, output_dir)
         metrics: dict[str, Any] = {}
         if cfg.get("train", True):
+            if on_fit_start is not None:
+                on_fit_start()
             trainer.fit(module, datamodule=datamodule, ckpt_path=ckpt_path)
             metrics.update({k: float(v) for k, v in trainer.callback_metrics.items()})
         if cfg.get("test", True):

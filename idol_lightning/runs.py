@@ -3,11 +3,15 @@ column, pick their checkpoint and rebuild their test trajectories; load a method
 
 Used by Table 1 (``idol-eval table1``), the position tables and the learned orientation source of
 the position methods. A run folder is what ``train.py`` writes: ``config.yaml`` (resolved) with
-``run_metadata.json`` beside it, checkpoints in ``checkpoints/``.
+``run_metadata.json`` beside it, checkpoints in ``checkpoints/``, and ``status.json``
+(:func:`write_status`): ``running`` from the start of fitting (:mod:`idol_lightning.pipeline`),
+``completed`` with the best checkpoint's path or ``failed`` at the end (:mod:`idol_lightning.cli.train`).
 """
 from __future__ import annotations
 
+import json
 import logging
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping, Optional, Sequence
@@ -28,6 +32,29 @@ OPT_IN = "opt_in"
 ORIENTNET, BROSSARD, POSITION = "orientnet", "brossard", "position"
 DEFAULT_METHODS = CONFIG_DIR / "methods" / "orientation.yaml"
 BROAD_LABEL = "BROAD"
+STATUS_FILE = "status.json"
+RUNNING, COMPLETED, FAILED = "running", "completed", "failed"  # status.json's status
+
+
+class RunNotFinished(ConfigError):
+    """A run folder whose ``status.json`` says it has not finished (still training, stopped or failed)."""
+
+
+def write_status(job_dir: Path, status: str, **fields: Any) -> None:
+    """Write ``<job_dir>/status.json`` (``{"status": ..., **fields}``; non-finite numbers as null)."""
+    clean = {k: None if isinstance(v, float) and not math.isfinite(v) else v for k, v in fields.items()}
+    job_dir = Path(job_dir)
+    job_dir.mkdir(parents=True, exist_ok=True)
+    (job_dir / STATUS_FILE).write_text(json.dumps({"status": status, **clean}, indent=2, default=str))
+
+
+def read_status(job_dir: Path) -> Optional[dict[str, Any]]:
+    """``<job_dir>/status.json`` as a dict, or None where it is absent or unreadable."""
+    try:
+        status = json.loads((Path(job_dir) / STATUS_FILE).read_text())
+    except (OSError, ValueError):
+        return None
+    return status if isinstance(status, dict) else None
 
 
 @dataclass(frozen=True)
@@ -84,12 +111,27 @@ def run_label(data_cfg: Mapping[str, Any]) -> str:
 
 
 def best_checkpoint(folder: Path) -> Path:
-    """The run's best checkpoint: its newest ``checkpoints/epoch_*.ckpt``, else ``last.ckpt``.
+    """The run's best checkpoint: the one its ``status.json`` names (``completed``, ``checkpoint``:
+    ModelCheckpoint's ``best_model_path``, looked up in the folder's own ``checkpoints/`` so that a
+    moved run folder still works), else its newest ``checkpoints/epoch_*.ckpt``, else ``last.ckpt``.
 
-    With ``save_top_k: 1`` (conf/callbacks/default.yaml) each new ``epoch_*`` file is the best so
-    far, so the newest is the best; files left by an earlier run in the same folder are older.
+    A run whose ``status.json`` says anything but ``completed`` (``running``: still training and
+    writing checkpoints, or killed while it did; ``failed``) raises :class:`RunNotFinished`. A run
+    without ``status.json`` (written by hand, or before runs wrote one) is taken as finished; with
+    ``save_top_k: 1`` (conf/callbacks/default.yaml) each new ``epoch_*`` file is the best so far, so
+    the newest is the best; files left by an earlier run in the same folder are older.
     """
-    ckpt_dir = Path(folder) / "checkpoints"
+    folder = Path(folder)
+    ckpt_dir = folder / "checkpoints"
+    status = read_status(folder)
+    if status is not None and status.get("status") != COMPLETED:
+        state = status.get("status")
+        hint = ("still training, or its process was killed: wait for it, or resume it with ckpt_path=last"
+                if state == RUNNING else "its training did not finish")
+        raise RunNotFinished(f"{folder}: not finished ({folder / STATUS_FILE} says {state!r}: {hint})")
+    named = (status or {}).get("checkpoint")
+    if isinstance(named, str) and named.endswith(".ckpt") and (ckpt_dir / Path(named).name).is_file():
+        return ckpt_dir / Path(named).name
     epochs = sorted(ckpt_dir.glob("epoch_*.ckpt"), key=lambda p: p.stat().st_mtime)
     if epochs:
         return epochs[-1]
@@ -120,8 +162,9 @@ def task_kind(folder: Path, cfg: DictConfig) -> str:
 def find_runs(folders: Sequence[Path], kind: str) -> tuple[list[TrainedRun], list[str]]:
     """Every run folder under ``folders`` that trained a ``kind`` model, and notes on the runs left out.
 
-    A run that failed (``FAILED`` in its folder, written by train.py in multiruns) or has no
-    checkpoint yet is left out with a note; a run of the other kind, or two runs for one column,
+    A run that failed (``FAILED`` in its folder, written by train.py in multiruns), has not
+    finished (:func:`best_checkpoint`: ``status.json`` says ``running``) or has no checkpoint yet
+    is left out with a note; a run of the other kind, or two runs for one column,
     raise ``ValueError``.
     """
     runs, notes = [], []
@@ -141,7 +184,7 @@ def find_runs(folders: Sequence[Path], kind: str) -> tuple[list[TrainedRun], lis
                 raise ConfigError(f"{run_dir}: given as a {kind} run but it trained {task_kind(run_dir, cfg)}")
             try:
                 checkpoint = best_checkpoint(run_dir)
-            except FileNotFoundError as err:
+            except (FileNotFoundError, RunNotFinished) as err:
                 notes.append(f"{kind} run {run_dir} is left out: {err}.")
                 continue
             runs.append(TrainedRun(run_dir, cfg, kind, run_label(cfg.data), checkpoint))

@@ -57,6 +57,10 @@ def build_parser(prog: str = "idol-eval table", description: str = TABLE_HELP,
                              help="Brossard sweep / run folders (train.py +experiment=table1_brossard)")
     orientation.add_argument("--cross-building", action="store_true",
                              help="also test each building's learned methods in the other buildings")
+    orientation.add_argument("--test-splits", nargs="+", default=None, metavar="FOLDER",
+                             help="one column per run and test folder (e.g. known unknown), each testing on that "
+                                  "folder in place of the run's data.test_splits (default: the spec's test_splits, "
+                                  "else the run's own)")
     orientation.add_argument("--oracle-sigma", action="store_true",
                              help="the OrientNet diagnostics also run the chosen EKF with its covariance replaced by "
                                   "the true error (an upper bound on what better uncertainty could give)")
@@ -103,7 +107,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "idol-eval table", descr
                            orientnet_runs=args.orientnet_runs, brossard_runs=args.brossard_runs,
                            cross_building=args.cross_building or None, oracle_sigma=args.oracle_sigma or None,
                            wandb=not args.no_wandb,
-                           torch_threads=args.torch_threads)
+                           torch_threads=args.torch_threads, test_splits=args.test_splits)
     except Exception as err:  # bad input: one line and status 2, not a traceback
         found = find_user_error(err) or (err if isinstance(err, ValueError) else None)
         if found is None:

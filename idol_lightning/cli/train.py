@@ -8,16 +8,19 @@ Multiruns (``-m``, sweeps): a trial that raises is recorded as failed in its job
 (``FAILED`` with the traceback, ``status.json``) and returns the worst objective (+inf when
 minimising, -inf when maximising) so that the sweep goes on.
 
-Every finished run (single or trial) writes ``status.json`` in its folder: ``"completed"``, its
-overrides, objective and wall time ``wall_s`` (s); ``make reproduce`` skips the runs that have one.
+Every run writes ``status.json`` in its folder (:func:`idol_lightning.runs.write_status`):
+``"running"`` while it fits (so that no table evaluates its checkpoints meanwhile), then
+``"completed"`` with its overrides, objective, best checkpoint (``checkpoint``) and wall time
+``wall_s`` (s), or ``"failed"`` (a single run that stopped on an error or SIGTERM after fitting
+began, a trial that raised); ``make reproduce`` skips the runs that say completed.
 With ``resume=true`` the run itself does so (a launcher's job per cell, docs/experiments.md) and
 otherwise resumes its folder's ``last.ckpt`` when there is one.
 """
 from __future__ import annotations
 
-import json
 import logging
 import math
+import os
 import signal
 import sys
 import time
@@ -32,6 +35,7 @@ from omegaconf import DictConfig, ListConfig
 
 from idol_lightning.cli import CONFIG_DIR
 from idol_lightning.cli.console import find_user_error, print_run_summary, report_error
+from idol_lightning.runs import COMPLETED, FAILED, RUNNING, read_status, write_status
 
 log = logging.getLogger(__name__)
 
@@ -51,19 +55,16 @@ def _worst_objective() -> float:
 
 
 def completed_status(job_dir: Path) -> dict[str, Any] | None:
-    """``<job_dir>/status.json`` when it says completed, else None (absent, failed or unreadable)."""
-    try:
-        status = json.loads((job_dir / "status.json").read_text())
-    except (OSError, ValueError):
-        return None
-    return status if isinstance(status, dict) and status.get("status") == "completed" else None
+    """``<job_dir>/status.json`` when it says completed, else None (absent, failed, running or unreadable)."""
+    status = read_status(job_dir)
+    return status if status is not None and status.get("status") == COMPLETED else None
 
 
-def write_status(job_dir: Path, status: str, **fields: Any) -> None:
-    """Write ``<job_dir>/status.json`` (``{"status": ..., **fields}``; non-finite numbers as null)."""
-    clean = {k: None if isinstance(v, float) and not math.isfinite(v) else v for k, v in fields.items()}
-    job_dir.mkdir(parents=True, exist_ok=True)
-    (job_dir / "status.json").write_text(json.dumps({"status": status, **clean}, indent=2, default=str))
+def _mark_failed(job_dir: Path, error: str, overrides: list[str], started: float) -> None:
+    """``status.json`` from ``running`` to ``failed`` (a single run stopped after fitting began);
+    a run stopped before it (a config error) leaves none."""
+    if (read_status(job_dir) or {}).get("status") == RUNNING:
+        write_status(job_dir, FAILED, error=error, overrides=overrides, wall_s=round(time.monotonic() - started, 1))
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name="train")
@@ -85,14 +86,16 @@ def main(cfg: DictConfig) -> float | None:
         log.info("%s: completed already (status.json); resume=true skips it", job_dir)
         return done.get("objective")
     try:
-        metrics = train(cfg)
+        metrics = train(cfg, on_fit_start=lambda: write_status(job_dir, RUNNING, pid=os.getpid(), overrides=overrides))
     except SIGTERMException:
+        _mark_failed(job_dir, "stopped by SIGTERM", overrides, started)
         kept = [o for o in overrides if not o.startswith("ckpt_path=")]  # hydra.* are not task overrides
         log.warning("stopped by SIGTERM; continue with: python train.py %s ckpt_path=last hydra.run.dir=%s",
                     " ".join(kept), job_dir)
         sys.exit(128 + signal.SIGTERM)
     except Exception as err:
         if hydra_cfg.mode != RunMode.MULTIRUN:
+            _mark_failed(job_dir, f"{type(err).__name__}: {err}", overrides, started)
             found = find_user_error(err)
             if found is not None:
                 sys.exit(report_error(found))
@@ -100,10 +103,13 @@ def main(cfg: DictConfig) -> float | None:
         trace = traceback.format_exc()
         log.error("trial %s failed (%s: %s); the sweep goes on\n%s", hydra_cfg.job.num, type(err).__name__, err, trace)
         (job_dir / "FAILED").write_text(trace)
-        write_status(job_dir, "failed", error=f"{type(err).__name__}: {err}", overrides=overrides,
+        write_status(job_dir, FAILED, error=f"{type(err).__name__}: {err}", overrides=overrides,
                      wall_s=round(time.monotonic() - started, 1))
         return _worst_objective()
     print_run_summary("training finished", metrics)
     objective = _objective(cfg, metrics)
-    write_status(job_dir, "completed", overrides=overrides, objective=objective, wall_s=round(time.monotonic() - started, 1))
+    checkpoint = metrics.get("checkpoint")
+    write_status(job_dir, COMPLETED, overrides=overrides, objective=objective,
+                 checkpoint=checkpoint if isinstance(checkpoint, str) and checkpoint.endswith(".ckpt") else None,
+                 wall_s=round(time.monotonic() - started, 1))
     return objective

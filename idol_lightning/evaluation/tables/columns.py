@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any, Mapping, Optional, Sequence
 
 import hydra
-from omegaconf import OmegaConf
+from omegaconf import DictConfig, OmegaConf
 
 from idol_lightning.config_schema import ConfigError
 from idol_lightning.data.broad_reader import BROAD_ATTRIBUTION
@@ -16,7 +16,9 @@ from idol_lightning.data.trajectory import Trajectory
 from idol_lightning.evaluation.tables.spec import RUN_KINDS, TEST_SET_KEYS, at_checkpoint, checkpoint_kind
 from idol_lightning.methods.orientation import OrientationMethod
 from idol_lightning.methods.registry import ENSEMBLE_RUNS, RUNS_SEPARATOR
-from idol_lightning.runs import BROAD_LABEL, ORIENTNET, TrainedRun, find_runs, run_label, run_trajectories
+from idol_lightning.runs import (
+    BROAD_LABEL, ORIENTNET, TrainedRun, data_trajectories, find_runs, run_label, run_trajectories,
+)
 
 log = logging.getLogger(__name__)
 
@@ -35,6 +37,12 @@ class Experiment:
     def dataset(self) -> str:
         return self.runs[0].dataset
 
+    @property
+    def run_label(self) -> str:
+        """The label of the column's runs (``building1``): the column's own, or the column's without
+        its test folder (``building1_known``, spec ``test_splits``)."""
+        return self.runs[0].label
+
 
 def column_order(label: str) -> tuple[bool, str]:
     return label == BROAD_LABEL, label  # buildings, then BROAD
@@ -48,9 +56,14 @@ def check_same_test_set(a: TrainedRun, b: TrainedRun) -> None:
                           f"(data.{', data.'.join(differ)} differ)")
 
 
-def collect_experiments(runs: Sequence[TrainedRun], kinds: Sequence[str] = RUN_KINDS) -> list[Experiment]:
+def collect_experiments(runs: Sequence[TrainedRun], kinds: Sequence[str] = RUN_KINDS,
+                        test_splits: Optional[Sequence[str]] = None) -> list[Experiment]:
     """Group runs into columns (sorted: buildings, then BROAD); the test set comes from the column's
-    run of the first of ``kinds`` it has. Runs of one column must test on the same data."""
+    run of the first of ``kinds`` it has. Runs of one column must test on the same data.
+
+    ``test_splits`` (the spec's, e.g. ``[known, unknown]``): one column per run label and test
+    folder instead, ``<label>_<folder>``, each testing on that folder alone (the run's
+    ``data.test_splits`` replaced), all of them tuned on the run's validation trajectories."""
     by_label: dict[str, list[TrainedRun]] = {}
     for run in runs:
         by_label.setdefault(run.label, []).append(run)
@@ -59,12 +72,30 @@ def collect_experiments(runs: Sequence[TrainedRun], kinds: Sequence[str] = RUN_K
         group = sorted(by_label[label], key=lambda r: list(kinds).index(r.kind))
         for other in group[1:]:
             check_same_test_set(group[0], other)
-        trajectories, validation = run_trajectories(group[0])
-        log.info("%s: %d test and %d validation trajectories from %s", label, len(trajectories), len(validation),
-                 group[0].folder)
-        experiments.append(Experiment(label, {r.kind: str(r.checkpoint) for r in group}, trajectories, group,
-                                      validation))
+        checkpoints = {r.kind: str(r.checkpoint) for r in group}
+        if test_splits is None:
+            trajectories, validation = run_trajectories(group[0])
+            columns = [(label, trajectories)]
+        else:
+            columns, validation = [], []
+            for split in test_splits:
+                trajectories, validation = data_trajectories(group[0].folder, test_split_data(group[0], split))
+                columns.append((f"{label}_{split}", trajectories))
+        for column, trajectories in columns:
+            log.info("%s: %d test and %d validation trajectories from %s", column, len(trajectories),
+                     len(validation), group[0].folder)
+            experiments.append(Experiment(column, dict(checkpoints), trajectories, group, validation))
     return experiments
+
+
+def test_split_data(run: TrainedRun, split: str) -> DictConfig:
+    """The data node of ``run`` testing on the folder ``split`` alone (``data.test_splits: [split]``)."""
+    if "test_splits" not in run.cfg.data:
+        raise ConfigError(f"{run.folder / 'config.yaml'}: its data config has no test_splits to replace "
+                          f"by [{split}] (the table spec's test_splits)")
+    data = run.cfg.data.copy()
+    data.test_splits = [split]
+    return data
 
 
 def tuning_set(validation: Sequence[Trajectory], minutes: Optional[float]) -> list[Trajectory]:
@@ -102,7 +133,9 @@ def left_out_cells(given: Mapping[str, Sequence[Path]], runs: Sequence[TrainedRu
     for each method that needed the left-out run's checkpoint. A left-out run whose column has
     another run of its kind fails nothing. Returns the failures and the ``notes`` they came from."""
     found = {r.folder for r in runs}
-    columns = {e.label: e for e in experiments}
+    columns: dict[str, list[Experiment]] = {}  # run label → its columns (several with the spec's test_splits)
+    for e in experiments:
+        columns.setdefault(e.run_label, []).append(e)
     whole: dict[str, list[str]] = {}
     failed, used = [], []
     for kind, folders in given.items():
@@ -115,8 +148,9 @@ def left_out_cells(given: Mapping[str, Sequence[Path]], runs: Sequence[TrainedRu
                 label = run_label(OmegaConf.load(config).data)
                 if label not in columns:
                     whole.setdefault(label, []).append(note)
-                elif kind not in columns[label].checkpoints:
-                    failed += [f"{label}/{m}: {note}" for m, node in methods_cfg.items() if needed_run(node) == kind]
+                elif kind not in columns[label][0].checkpoints:
+                    failed += [f"{e.label}/{m}: {note}" for e in columns[label] for m, node in methods_cfg.items()
+                               if needed_run(node) == kind]
                 else:
                     continue
                 used.append(note)
@@ -124,7 +158,9 @@ def left_out_cells(given: Mapping[str, Sequence[Path]], runs: Sequence[TrainedRu
 
 
 def table_notes(experiments: Sequence[Experiment], skipped_runs: Sequence[str]) -> list[str]:
-    notes = [f"{e.label}: {len(e.trajectories)} test trajectories from {e.runs[0].cfg.data.root}; checkpoints "
+    notes = [f"{e.label}: {len(e.trajectories)} test trajectories from {e.runs[0].cfg.data.root}"
+             + (f" ({e.label[len(e.run_label) + 1:]}/ in place of the run's test_splits "
+                f"{list(e.runs[0].cfg.data.test_splits)})" if e.label != e.run_label else "") + "; checkpoints "
              + "; ".join(f"{r.kind} {r.checkpoint}" for r in e.runs) + "." for e in experiments]
     if any(e.dataset == "broad" for e in experiments):
         notes.append("BROAD has no phone (API) orientation, so 'api' is skipped there. " + BROAD_ATTRIBUTION)
@@ -154,7 +190,7 @@ def method_runs(experiments: Sequence[Experiment], methods_cfg: Mapping[str, Any
             found, _ = find_runs([folder], kind)
             by_label = {r.label: r for r in at_checkpoint(found, which)}
         for experiment in experiments:
-            run = by_label.get(experiment.label)
+            run = by_label.get(experiment.run_label)
             if run is None:
                 failed += [f"{experiment.label}/{m}: no {kind} run of {experiment.label} under {folder} "
                            f"(it takes runs: {runs_name})" for m in methods]

@@ -18,6 +18,7 @@ from idol_lightning.evaluation.tables.columns import (
     collect_experiments, column_order, left_out_cells, method_runs, table_notes, tuning_set,
 )
 from idol_lightning.evaluation.tables.cross_building import cross_building
+from idol_lightning.evaluation.tables.groups import FITTED_YAW, FITTED_YAW_NOTE, column_cells, extra_columns
 from idol_lightning.evaluation.tables.render import write_orientation_table
 from idol_lightning.evaluation.tables.spec import TABLE1_SPEC, at_checkpoint, load_spec
 from idol_lightning.methods.orientation import OrientNetEkfChoiceMethod, orientnet_predictor
@@ -58,12 +59,13 @@ def orientation_table(spec: Mapping[str, Any], methods_cfg: Mapping[str, Any], o
         runs = [r for r in runs if r.label in only]
     if not runs:
         raise ConfigError(f"{name}: every run was left out: " + " ".join(skipped))
-    experiments = collect_experiments(runs, kinds)
+    experiments = collect_experiments(runs, kinds, spec.get("test_splits"))
     for experiment in experiments:
         experiment.validation = tuning_set(experiment.validation, spec.get("tuning_minutes"))
     failed, failed_notes = left_out_cells({k: given[k] for k in kinds}, found_runs, skipped, experiments, methods_cfg)
     if only is not None:
-        failed = [f for f in failed if re.split(r"[:/]", f, maxsplit=1)[0] in only]
+        kept = {*only, *(e.label for e in experiments)}  # with test_splits a column is <run label>_<folder>
+        failed = [f for f in failed if re.split(r"[:/]", f, maxsplit=1)[0] in kept]
     failed += method_runs(experiments, methods_cfg, Path(given[kinds[0]][0]), spec.get("checkpoint", "best"))
     notes = table_notes(experiments, [n for n in skipped if n not in failed_notes])
     out_dir = Path(out_dir)
@@ -109,6 +111,7 @@ def benchmark_columns(experiments: Sequence[tuple[str, Any, Sequence[Trajectory]
         raise ValueError(f"{name}: building labels must be unique, got {labels}")
     out_dir = Path(out_dir)
     runs, pooled, tuning_notes, diagnostics, column_methods = {}, {}, [], {}, {}
+    extra_cells, extra_notes = {}, []  # the spec's groups and fitted-yaw cells (:mod:`.groups`)
     for label, checkpoints, trajectories in experiments:
         methods, tuned = tune_methods(instantiate_methods(methods_cfg, checkpoints),
                                       (validation or {}).get(label), label, out_dir / label)
@@ -128,6 +131,11 @@ def benchmark_columns(experiments: Sequence[tuple[str, Any, Sequence[Trajectory]
                                                 stem=name, title=title)
         for method, s in runs[label]["scores"].items():
             pooled.setdefault(method, []).append((label, s))
+        if spec.get("groups") or spec.get(FITTED_YAW):
+            cells, cell_notes = column_cells(label, runs[label]["results"], trajectories, spec)
+            for method, values in cells.items():
+                extra_cells.setdefault(method, {}).update(values)
+            extra_notes += cell_notes
     failed_keys = [f.split(": ", 1)[0] for f in failed]
     failed_columns = [k for k in failed_keys if "/" not in k and k not in labels]
     failed_methods = [m for m in methods_cfg if m not in pooled and any(k.endswith(f"/{m}") for k in failed_keys)]
@@ -137,15 +145,19 @@ def benchmark_columns(experiments: Sequence[tuple[str, Any, Sequence[Trajectory]
         return {**rows, **{m: {} for m in failed_methods}}
 
     rows = with_failed(pooled_rows(pooled, labels))
+    for method, values in extra_cells.items():
+        rows[method].update(values)
     common_rows = with_failed(pooled_rows({m: [(label, r["common_scores"][m]) for label, r in runs.items()
                                                if m in r["common_scores"]] for m in pooled}, labels))
     skipped = [f"{m} in {label}" for label, r in runs.items() for m in methods_cfg
                if m not in r["rows"] and f"{label}/{m}" not in failed_keys]
     all_notes = [f"One experiment per building (trained and tested in it): {', '.join(labels)}.",
-                 *([f"Skipped: {', '.join(skipped)}."] if skipped else []), *tuning_notes, *notes]
+                 *([f"Skipped: {', '.join(skipped)}."] if skipped else []), *tuning_notes, *notes, *extra_notes,
+                 *([FITTED_YAW_NOTE] if spec.get(FITTED_YAW) else [])]
     pooled_columns = spec.get("pooled", True)
     tables = write_orientation_table(rows, groups, out_dir, all_notes, stem=name, title=title, failed=failed,
-                                     paper=spec.get("paper"), pooled=pooled_columns)
+                                     paper=spec.get("paper"), pooled=pooled_columns,
+                                     extra={g: extra_columns(g, spec) for g in groups})
     aligned = spec.get("heading_aligned")
     if aligned:
         aligned_title = aligned.get("title") if isinstance(aligned, Mapping) else None

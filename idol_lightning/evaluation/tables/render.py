@@ -22,7 +22,9 @@ class Column:
     """A column of a rendered table: the rows' ``key`` (the CSV header), its markdown ``heading``,
     the data column ``label`` it belongs to (failed cells, the paper's numbers; None for others),
     the index of its metric in the paper's values, the markdown's decimals, and whether it pools
-    over the data columns (failed wherever one of the row's cells failed)."""
+    over the data columns (failed wherever one of the row's cells failed), and whether the paper's
+    value of its data column is shown in it (``paper``: False for a column that splits or rescores
+    its data column, e.g. its groups)."""
 
     key: str
     heading: str
@@ -30,6 +32,7 @@ class Column:
     metric: int = 0
     digits: int = 4
     pooled: bool = False
+    paper: bool = True
 
 
 def write_table(out_dir: Path, stem: str, title: str, columns: Sequence[Column],
@@ -64,7 +67,7 @@ def write_table(out_dir: Path, stem: str, title: str, columns: Sequence[Column],
             return "failed"
         v = value(row, col)
         text = "–" if v is None else f"{v:.{col.digits}f}"
-        ref = paper.get(row, {}).get(col.label) if col.label is not None else None
+        ref = paper.get(row, {}).get(col.label) if col.label is not None and col.paper else None
         if ref is not None and col.metric < len(ref):
             text += f" ({ref[col.metric]:.2f})"
         return text
@@ -100,10 +103,12 @@ def write_position_table(spec: Mapping[str, Any], rows: Mapping[str, Mapping[str
 def write_orientation_table(rows: Mapping[str, Mapping[str, float]], groups: Sequence[str], out_dir: Path,
                             notes: Sequence[str] = (), stem: str = "table1",
                             title: str = "Table 1: orientation error (rad)", failed: Sequence[str] = (),
-                            paper: Optional[Mapping[str, Any]] = None, pooled: bool = True) -> dict[str, Path]:
-    """``<stem>.md`` / ``.csv`` of an orientation table: RMSE (rad) per group, then (``pooled``) the
-    pooled columns; share columns only if a row has them. The CSV keeps full precision."""
-    columns = [Column(g, g, g) for g in groups]
+                            paper: Optional[Mapping[str, Any]] = None, pooled: bool = True,
+                            extra: Optional[Mapping[str, Sequence[Column]]] = None) -> dict[str, Path]:
+    """``<stem>.md`` / ``.csv`` of an orientation table: RMSE (rad) per group, each followed by its
+    ``extra`` columns (group label → columns, e.g. :func:`~.groups.extra_columns`), then
+    (``pooled``) the pooled columns; share columns only if a row has them. The CSV keeps full precision."""
+    columns = [c for g in groups for c in [Column(g, g, g), *(extra or {}).get(g, ())]]
     if pooled:
         columns += [Column(k, heading, digits=3 if k in SHARE_KEYS else 4, pooled=True) for k, heading in POOLED_COLUMNS
                     if k not in SHARE_KEYS or any(k in r for r in rows.values())]

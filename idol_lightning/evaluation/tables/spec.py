@@ -1,6 +1,7 @@
 """Table specs: their kinds, keys and checks, and which trained run a method of a spec needs."""
 from __future__ import annotations
 
+import re
 from dataclasses import replace
 from pathlib import Path
 from typing import Any, Mapping, Optional, Sequence
@@ -10,6 +11,7 @@ from omegaconf import OmegaConf
 
 from idol_lightning.config_schema import ConfigError
 from idol_lightning.paths import CONFIG_DIR
+from idol_lightning.evaluation.scorer import ALL
 from idol_lightning.runs import BROSSARD, ORIENTNET, TrainedRun
 
 
@@ -56,9 +58,36 @@ def load_spec(path: Path) -> dict[str, Any]:
             raise ConfigError(f"{path}: an orientation table's metrics are [orient_rmse], got {spec['metrics']}")
         if spec["methods"] != "all" and not isinstance(spec["methods"], list):
             raise ConfigError(f"{path}: methods is 'all' or a list of names, got {spec['methods']!r}")
+        if spec.get("groups") is not None:
+            check_groups(spec["groups"], str(path))
+        if spec.get("test_splits") is not None:
+            check_test_splits(spec["test_splits"], str(path))
+        if not isinstance(spec.get("fitted_yaw", False), bool):
+            raise ConfigError(f"{path}: fitted_yaw is true or false, got {spec['fitted_yaw']!r}")
     else:
         raise ConfigError(f"{path}: kind must be {POSITION_TABLE!r} or {ORIENTATION_TABLE!r}, got {kind!r}")
     return spec
+
+
+def check_groups(groups: Any, where: str) -> None:
+    """A spec's ``groups``: a mapping of group names to regular expressions; ``ConfigError`` naming ``where``."""
+    if not isinstance(groups, Mapping) or not groups:
+        raise ConfigError(f"{where}: groups is a mapping of group name to pattern, e.g. {{NoDist: _NoDist_}}, "
+                          f"got {groups!r}")
+    for name, pattern in groups.items():
+        if not isinstance(name, str) or not name or "/" in name or name == ALL or not isinstance(pattern, str):
+            raise ConfigError(f"{where}: groups: {name!r}: {pattern!r} is not a group name (no '/', not "
+                              f"{ALL!r}) with a pattern")
+        try:
+            re.compile(pattern)
+        except re.error as err:
+            raise ConfigError(f"{where}: groups: {name}: bad pattern {pattern!r} ({err})") from None
+
+
+def check_test_splits(splits: Any, where: str) -> None:
+    """A spec's ``test_splits``: a non-empty list of folder names; ``ConfigError`` naming ``where``."""
+    if not isinstance(splits, list) or not splits or not all(isinstance(s, str) and s and "/" not in s for s in splits):
+        raise ConfigError(f"{where}: test_splits is a list of test folders, e.g. [known, unknown], got {splits!r}")
 
 
 def methods_config_path(spec: Mapping[str, Any]) -> Path:
