@@ -17,7 +17,7 @@ THREADS ?= 1
 # docs/benchmarks.md, "Training throughput").
 MALLOC_ENV := MALLOC_MMAP_MAX_=0 MALLOC_TRIM_THRESHOLD_=17179869184
 
-.PHONY: install train test test-all data validate realism sweep bench table1-runs table1 table1-cross-device ablation-magnetometer ablation-tbptt ablation-ensemble broad broad-finetune broad-augmented position position-inputs table2 table3 table4 ablation-curriculum reproduce reproduce-tables report clean help
+.PHONY: install train test test-all data validate realism sweep bench table1-runs table1 table1-cross-device ablation-magnetometer ablation-tbptt ablation-ensemble broad broad-finetune broad-augmented nexus5 tyrex-root position position-inputs table2 table3 table4 ablation-curriculum reproduce reproduce-tables report clean help
 
 help:  ## list the targets
 	@grep -E '^[a-z0-9_-]+:.*##' $(MAKEFILE_LIST) | sed 's/:.*##/\t/'
@@ -162,6 +162,31 @@ broad-augmented: install  ## BROAD: OrientNet from scratch (make broad's run) ag
 	@$(call train_cell_at,outputs/broad/orientnet,+experiment=orientnet_broad)
 	@$(call train_cell_at,outputs/broad/orientnet_augmented,+experiment=orientnet_broad_augmented)
 	$(TABLES_CLI) --spec conf/tables/broad_augmented.yaml --orientnet-runs outputs/broad/orientnet --out outputs/broad/augmented
+
+# The Tyrex LG Nexus 5 recordings (docs/real_phones.md): TYREX_ROOT, default ../shared/data/tyrex_nexus5 beside the
+# checkout (where CI machines carry it, like BROAD_ROOT).
+TYREX_ROOT ?= ../shared/data/tyrex_nexus5
+NEXUS5 := outputs/nexus5
+# OrientNet from scratch on train/ (docs/real_phones.md, regime 1): Table 1's experiment on the real recordings, each
+# calibrated from its own readings (the trials have no calibration segments), the phone's frame as the device frame,
+# the site field estimated from train/'s NoDist files, 100 epochs (52 min on the shared 2-core machine).
+NEXUS5_TRAIN := +experiment=table1_orientnet data=idol data.root=$(abspath $(TYREX_ROOT)) data.reader.extrinsic=identity \
+	data.calibration=recording data.recording_calibration.site_field_uT=42.1 \
+	data.recording_calibration.site_inclination_deg=58.4 trainer.max_epochs=100
+# $(call cell_rule_at,FOLDER,OVERRIDES): cell/FOLDER as cell_rule defines it, on data of its own (no simulator preset).
+define cell_rule_at
+.PHONY: cell/$(1)
+cell/$(1): install
+	@$$(call train_cell_at,$(1),$(2))
+endef
+$(eval $(call cell_rule_at,$(NEXUS5)/orientnet_scratch,$(NEXUS5_TRAIN)))
+cell/$(NEXUS5)/orientnet_scratch: tyrex-root
+
+tyrex-root:  # the recordings are there, or make stops before training
+	@test -d "$(TYREX_ROOT)/building1/train" || { echo "make nexus5: no Tyrex Nexus 5 recordings at $(TYREX_ROOT) (set TYREX_ROOT=DIR; docs/real_phones.md)" >&2; exit 2; }
+
+nexus5: cell/$(NEXUS5)/orientnet_scratch  ## the real-phone table on the Tyrex LG Nexus 5 recordings ($$TYREX_ROOT): OrientNet trained from scratch on train/ (where it has not completed), then the phone's rotation vector, VQF, Madgwick, Mahony, MUSE, OrientNet and its EKF on known/ and unknown/, NoDist and Dist, in the project's RMSE and the data's README convention (outputs/nexus5/table)
+	$(TABLES_CLI) --spec conf/tables/nexus5.yaml --orientnet-runs $(NEXUS5)/orientnet_scratch --out $(NEXUS5)/table
 
 ifneq ($(filter position,$(MAKECMDGOALS)),)
 ifeq ($(EXPERIMENT_$(MODEL)),)

@@ -146,3 +146,34 @@ def test_the_ensemble_ablation_trains_a_second_seed_of_every_building_then_its_t
     (table,) = [c for c in calls if not c.startswith("train.py")]
     assert "conf/tables/ablation_ensemble.yaml" in table and f"--orientnet-runs {t1}/orientnet " in table
     assert calls[-1] == table  # after every cell
+
+
+def test_nexus5_trains_the_real_phone_run_once_then_its_table(project, tmp_path):
+    """``make nexus5``: the OrientNet cell on ``TYREX_ROOT``'s recordings (per-recording calibration, the
+    phone's frame, the site field of docs/real_phones.md; no simulator preset), then the table of
+    conf/tables/nexus5.yaml on that run; a second call only remakes the table. Without the recordings
+    make stops, naming the folder, before any training."""
+    log = tmp_path / "calls.log"
+    root = tmp_path / "tyrex"
+    (root / "building1" / "train").mkdir(parents=True)
+    proc = _make(project, log, "-j2", "nexus5", f"TYREX_ROOT={root}")
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    calls = _calls(log)
+    assert _trained_folders(calls) == ["outputs/nexus5/orientnet_scratch"]
+    train = calls[0].split()
+    for override in ("+experiment=table1_orientnet", "data=idol", f"data.root={root}", "data.reader.extrinsic=identity",
+                     "data.calibration=recording", "data.recording_calibration.site_field_uT=42.1",
+                     "data.recording_calibration.site_inclination_deg=58.4", "trainer.max_epochs=100"):
+        assert override in train, (override, train)
+    assert not any(a.startswith("data.simulate.") for a in train)
+    (table,) = calls[1:]
+    assert ("--spec conf/tables/nexus5.yaml --orientnet-runs outputs/nexus5/orientnet_scratch "
+            "--out outputs/nexus5/table") in table
+    log.unlink()
+    assert _make(project, log, "nexus5", f"TYREX_ROOT={root}").returncode == 0
+    assert [c for c in _calls(log) if c.startswith("train.py")] == []
+
+    log.unlink()
+    missing = _make(project, log, "nexus5", f"TYREX_ROOT={tmp_path / 'absent'}")
+    assert missing.returncode != 0 and f"no Tyrex Nexus 5 recordings at {tmp_path / 'absent'}" in missing.stderr
+    assert not log.exists()

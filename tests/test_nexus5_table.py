@@ -197,3 +197,19 @@ def test_the_spec_fits_the_real_tyrex_folder():
     assert {"known": 16, "unknown": 28} == {s: len(json.loads((TYREX_ROOT / "building1" / s / "metadata.json")
                                                                 .read_text())) for s in spec["test_splits"]}
 
+
+
+@pytest.mark.slow  # the EKF choice grid on each folder's column and four more filters
+def test_every_row_of_the_spec_is_measured(run_dir, tmp_path):
+    """The spec as make nexus5 runs it, every method: each cell of both folders finite."""
+    out = tmp_path / "table"
+    spec = load_spec(SPEC)
+    result = run_table(spec, out, orientnet_runs=[run_dir], wandb=False)
+    assert result["failed"] == []
+    rows = _read_csv(out / "nexus5.csv")
+    assert list(rows) == spec["methods"]
+    keys = [f"building1_{s}{k}" for s in ("known", "unknown")
+            for k in ("", "/NoDist", "/Dist", "/fitted_yaw", "/fitted_yaw_pooled", "/NoDist/fitted_yaw",
+                      "/Dist/fitted_yaw")]
+    assert list(next(iter(rows.values()))) == keys
+    assert all(float(rows[m][k]) >= 0 for m in rows for k in keys), rows

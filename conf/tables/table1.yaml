@@ -19,7 +19,7 @@ metrics: [orient_rmse]   # each column's RMSE over its steps (rad)
 # mini: one 4-min trajectory per building; paper scale: 7 (1.2 h) in building 1, 2 in buildings 2 and 3. A
 # 20-min cap (2 of building 1's 7) chose a worse filter there (README, "Table 1 at paper scale").
 tuning_minutes: null
-checkpoint: best         # each run's best validation epoch (its newest checkpoints/epoch_*.ckpt), or last
+checkpoint: best         # each run's best validation epoch (named in its status.json, else its newest epoch_*.ckpt), or last
 pooled: true             # then the columns over every step of every column: all, mean, median, ≤kσ
 heading_aligned:         # also <name>_heading_aligned.md / .csv: every method aligned by heading
   title: "Table 1, every method aligned by heading: orientation error (rad)"

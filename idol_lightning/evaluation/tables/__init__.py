@@ -11,7 +11,9 @@ A table is a YAML spec in ``conf/tables/``, run by :func:`run_table` (``idol-eva
   an orientation table may say ``all`` (every method of its config, in its order, but rows with runs
   of their own and ``opt_in: true`` ones, which run when named: a spec's list, ``--methods``);
 - ``metrics``: scorer keys (``ate``, ``t_rte``, ``d_rte`` in m; ``orient_rmse`` in rad);
-- ``checkpoint``: ``best`` (a run's best validation epoch, the default) or ``last`` (its final epoch);
+- ``checkpoint``: ``best`` (a run's best validation epoch, the default: the checkpoint its
+  ``status.json`` names, :func:`~idol_lightning.runs.best_checkpoint`) or ``last`` (its final epoch);
+  a run whose ``status.json`` says ``running`` (train.py still fitting) is left out, never evaluated;
 - ``paper``: the paper's numbers ``{method: {column label: [values in metric order]}}``, written
   in brackets beside ours in the markdown.
 
@@ -50,6 +52,13 @@ Orientation tables (``table1.yaml``):
   (:func:`method_runs`); ``methods: all`` leaves such rows out (their tables list them by name);
 - ``only_columns`` (optional): the column labels to make, e.g. ``[building1]`` for an ablation
   trained in building 1 alone (the other runs found are not read);
+- ``test_splits`` (optional, ``--test-splits``): one column per run and test folder,
+  ``<label>_<folder>`` (e.g. ``building1_known``, ``building1_unknown``), each testing on that folder
+  in place of the run's ``data.test_splits``, all tuned on the run's validation trajectories;
+- ``groups`` (optional): ``{NAME: PATTERN}``, each column's RMSE also over the trajectories whose
+  recording name matches each pattern (e.g. ``{NoDist: _NoDist_, Dist: _Dist_}``); ``fitted_yaw: true``:
+  each column also scored in the Tyrex README's convention, one yaw per file fitted on samples
+  500–1000, mean of the per-file RMSE (:mod:`.groups`; ``conf/tables/nexus5.yaml``);
 - ``tuning_minutes`` (optional): the EKF variants are tuned on the first validation trajectories
   holding this many minutes (:func:`tuning_set`; all of them without it);
 - ``pooled``: then the columns over every step of every column (``all``, mean, median, ≤kσ);
@@ -68,7 +77,7 @@ and figures), then the method × column table (:func:`benchmark_columns`), poole
 :mod:`~idol_lightning.evaluation.orientation_benchmark`.
 
 Modules: :mod:`.spec` (keys and checks), :mod:`.dispatch` (:func:`run_table`), :mod:`.position`,
-:mod:`.orientation` with :mod:`.columns`, :mod:`.benchmark` and :mod:`.cross_building`, :mod:`.render`
+:mod:`.orientation` with :mod:`.columns`, :mod:`.benchmark`, :mod:`.groups` and :mod:`.cross_building`, :mod:`.render`
 (markdown and CSV), :mod:`.wandb_log`.
 
 Failures are the same for both kinds: a column or cell that cannot be computed (its run missing, a

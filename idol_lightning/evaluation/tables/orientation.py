@@ -97,6 +97,8 @@ def benchmark_columns(experiments: Sequence[tuple[str, Any, Sequence[Trajectory]
     with the oracle-σ EKF where the spec says ``oracle_sigma`` and a tuned OrientNet + EKF choice
     (``OrientNetEkfChoiceMethod``) runs on the column's OrientNet checkpoint (the first such row;
     the oracle re-tuned on ``validation``).
+    The spec's ``groups`` and ``fitted_yaw`` add their columns after each column's own
+    (:mod:`~idol_lightning.evaluation.tables.groups`).
     ``failed``: failures found before (:func:`left_out_cells`), shown in their cells (a failed
     column is shown after the measured ones' order). Returns ``{"rows", "buildings": {label:
     run_orientation_benchmark result}, "tables", "figures", "tuning_notes", "diagnostics", "methods":
