@@ -104,3 +104,83 @@ def test_the_gate_still_follows_a_persistent_disagreement():
     err = G.angle_error(q_true, q[0])
     assert err[1] > 0.5
     assert err[-500:].max() < 0.05
+
+
+# ---------------------------------------------------------------- the differentiable (torch) filter
+
+
+def _excursion_case(n: int = 600):
+    """A biased gyro and measurements with a 1.5 s, 1.2 rad heading excursion (beyond any gate)."""
+    gyr, q_true, _ = _truth(n, seed=11)
+    meas, R = _measurements(q_true, 0.05, np.random.default_rng(12))
+    burst = slice(200, 350)
+    meas[burst] = G.quat_mul(G.from_rotvec(np.array([0.0, 0.0, 1.2])), meas[burst])
+    return gyr, np.full(n, DT), meas, np.ascontiguousarray(R)
+
+
+@pytest.mark.usefixtures("one_torch_thread")
+@pytest.mark.parametrize("gate, softness", [(None, 0.0), (16.27, 0.0), (16.27, 0.1)])
+def test_the_torch_filter_matches_the_numpy_one(gate, softness):
+    """The torch reference path (with a gradient) against GyroBiasEKF at the same settings, gate off and
+    on: equal to float64 rounding (1e-12 rad, 1e-15 rad², 1e-12 rad/s), masked steps included."""
+    import torch
+
+    from idol_lightning.filters.gyro_bias_ekf import DifferentiableGyroBiasEKF
+
+    arrays = _excursion_case()
+    mask = np.random.default_rng(13).random(len(arrays[1])) > 0.2
+    mask[0] = True
+    tensors = [torch.from_numpy(a)[None] for a in arrays]
+    tensors[2].requires_grad_(True)  # the reference path
+    ekf = DifferentiableGyroBiasEKF(q_scale=1e-6, gate=gate, gate_softness=softness)
+    q, P, b = ekf.states(*tensors, update_mask=torch.from_numpy(mask)[None])
+    q_np, P_np, b_np = GyroBiasEKF(q_scale=1e-6, gate=gate, gate_softness=softness)(
+        *(a[None] for a in arrays), update_mask=mask[None])
+    assert G.angle_error(q[0].detach().numpy(), q_np[0]).max() < 1e-12
+    np.testing.assert_allclose(P.detach().numpy(), P_np, atol=1e-15)
+    np.testing.assert_allclose(b.detach().numpy(), b_np, atol=1e-12)
+    # Without a gradient it runs the numpy filter itself.
+    q_fast, _ = ekf(*(t.detach() for t in tensors), update_mask=torch.from_numpy(mask)[None])
+    np.testing.assert_array_equal(q_fast.numpy(), q_np)
+
+
+def test_the_smooth_gate_tends_to_the_soft_gate():
+    """The smooth gate's output approaches the kinked soft gate's as τ → 0 (measured on the excursion
+    case: 1.4e-3 rad at τ = 0.1, 3e-5 at 0.01); at τ = 0.1 it stays within 5e-3 rad, and both differ
+    from the ungated filter by far more."""
+    arrays = [a[None] for a in _excursion_case()]
+    run = lambda **gate: GyroBiasEKF(q_scale=1e-6, **gate)(*arrays)[0][0]  # noqa: E731
+    kinked = run(gate=16.27)
+    gaps = [G.angle_error(run(gate=16.27, gate_softness=tau), kinked).max() for tau in (0.3, 0.1, 0.01)]
+    assert gaps[0] > gaps[1] > gaps[2] and gaps[1] < 5e-3 and gaps[2] < 1e-4, gaps
+    assert G.angle_error(run(gate=None), kinked).max() > 0.2
+
+
+@pytest.mark.usefixtures("one_torch_thread")
+def test_gradients_of_the_torch_filter_are_finite_and_correct():
+    """torch.autograd.gradcheck (float64, finite differences) of q, P and b with respect to OrientNet's
+    q and Σ (through a Cholesky factor, so Σ stays positive definite), smooth gate on, on a tiny case
+    whose measurements lie mostly beyond the gate."""
+    import torch
+
+    from idol_lightning.filters.gyro_bias_ekf import DifferentiableGyroBiasEKF
+
+    g = torch.Generator().manual_seed(0)
+    B, N = 2, 6
+    gyr = 0.5 * torch.randn(B, N, 3, generator=g, dtype=torch.float64)
+    dt = torch.full((B, N), DT, dtype=torch.float64)
+    meas_q = torch.nn.functional.normalize(torch.randn(B, N, 4, generator=g, dtype=torch.float64), dim=-1)
+    chol = 0.05 * torch.randn(B, N, 3, 3, generator=g, dtype=torch.float64)
+    ekf = DifferentiableGyroBiasEKF(q_scale=1e-4, bias_sigma=0.05, gate=11.34, gate_softness=0.1)
+    ungated = DifferentiableGyroBiasEKF(q_scale=1e-4, bias_sigma=0.05)
+
+    def states(meas_q, chol, ekf=ekf):
+        R = chol @ chol.transpose(-1, -2) + 1e-3 * torch.eye(3, dtype=torch.float64)
+        return ekf.states(gyr, dt, meas_q, R)
+
+    inputs = (meas_q.requires_grad_(True), chol.requires_grad_(True))
+    assert torch.autograd.gradcheck(states, inputs, eps=1e-6, atol=1e-5, rtol=1e-4)
+    assert (states(*inputs)[0] - states(*inputs, ekf=ungated)[0]).abs().max() > 1e-2  # the gate was active
+    loss = sum(out.square().sum() for out in states(*inputs))
+    grads = torch.autograd.grad(loss, inputs)
+    assert all(torch.isfinite(gr).all() and gr.abs().sum() > 0 for gr in grads)

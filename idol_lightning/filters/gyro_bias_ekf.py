@@ -25,11 +25,22 @@ pulls the state about as far as a measurement at the gate would, and a persisten
 (a wrong start) is still followed, slowly, so the filter cannot lock itself out the way a hard
 gate that drops measurements can.
 
+Smooth gate (``gate_softness = τ > 0``): the inflation ``max(u, 1)`` of ``u = d²/g`` has a kink at
+the gate, where its derivative jumps from 0 to 1/g. With ``τ > 0`` it is replaced by the softplus
+``1 + τ·log(1 + exp((u − 1)/τ))``, smooth in ``u`` (so in OrientNet's ``q_k`` and ``Σ_k``), within
+``τ·log 2`` of ``max(u, 1)`` everywhere and equal to it as ``τ → 0``; ``τ = 0`` is the kinked soft
+gate above. The inflation, not a weight on the update, is what is smoothed: the update stays a
+Kalman update with a (larger) ``R_k``, so ``P`` stays consistent with the gain that was used, and an
+outlier still moves the state by a bounded amount rather than by zero or by all of it.
+
 At ``k = 0`` the prior ``(q_0 measured, b = 0)``, ``P0 = diag(init_sigma²·I₃, bias_sigma²·I₃)`` is
 updated with measurement 0. With ``bias_sigma = bias_walk = 0`` the bias stays exactly 0: the
 filter without a bias state (the paper's EKF with the covariance transported by the gyro increment),
-which the gate can still be given. Batched over trajectories on numpy float64, no gradient: it is an
-evaluation-time filter (the paper's EKF is the one that also runs inside training).
+which the gate can still be given. :class:`GyroBiasEKF` is batched over trajectories on numpy
+float64, without gradient (evaluation). :class:`DifferentiableGyroBiasEKF` is the same filter on
+torch tensors, differentiable in OrientNet's ``q_k`` and ``Σ_k`` (and the gyro), for training end to
+end (``modules/joint_module.py``); where no gradient is needed on the CPU it runs
+:class:`GyroBiasEKF` instead (the same results to float64 rounding; ``tests/test_gyro_bias_ekf.py``).
 
 Every setting is a number or one value per sequence of the batch, so a grid of settings runs as
 one batched call on copies of a trajectory: a step costs about the same for 1 sequence as for 16
@@ -40,8 +51,11 @@ from __future__ import annotations
 from typing import Optional, Sequence, Union
 
 import numpy as np
+import torch
+from torch import nn
 
-from idol_lightning.filters.orientation_ekf import _quat_exp, _rotmat
+from idol_lightning.filters.orientation_ekf import _fast_path_applies, _quat_exp, _rotmat
+from idol_lightning.geometry import boxminus, boxplus, from_rotvec, normalize, quat_mul, to_rotmat
 
 
 # numpy forms (the geometry module's take numpy through torch, which costs more than a whole filter
@@ -65,6 +79,13 @@ def _boxminus(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
 
 
 Setting = Union[float, Sequence[float], np.ndarray]  # a number, or one value per sequence of a batch
+
+
+def inflation(u: np.ndarray, softness: Union[float, np.ndarray]) -> np.ndarray:
+    """The gate's factor on ``R_k`` at ``u = d²/g``: ``max(u, 1)`` where ``softness`` is 0, else
+    ``1 + τ·log(1 + exp((u − 1)/τ))`` with ``τ = softness`` (the module doc's smooth gate)."""
+    tau = np.where(softness > 0, softness, 1.0)
+    return np.where(softness > 0, 1.0 + tau * np.logaddexp(0.0, (u - 1.0) / tau), np.maximum(u, 1.0))
 
 
 def _setting(name: str, value: Setting, positive: bool, infinite: bool = False) -> Union[float, np.ndarray]:
@@ -104,20 +125,25 @@ class GyroBiasEKF:
         init_sigma: prior σ of the orientation about the first measurement, rad.
         gate: soft χ² gate on the innovation's squared Mahalanobis distance (see the module doc),
             or None for the plain Gaussian update (``inf`` for one sequence of the batch: no gate there).
+        gate_softness: ``τ`` of the smooth gate (see the module doc; dimensionless, relative to the
+            gate); 0 is the kinked ``max(d²/g, 1)``.
     """
 
     def __init__(self, q_scale: Setting = 1e-7, bias_walk: Setting = 1e-10, bias_sigma: Setting = 0.02,
-                 r_scale: Setting = 1.0, init_sigma: Setting = 1.0, gate: Optional[Setting] = None) -> None:
+                 r_scale: Setting = 1.0, init_sigma: Setting = 1.0, gate: Optional[Setting] = None,
+                 gate_softness: Setting = 0.0) -> None:
         self.q_scale = _setting("q_scale", q_scale, positive=False)
         self.bias_walk = _setting("bias_walk", bias_walk, positive=False)
         self.bias_sigma = _setting("bias_sigma", bias_sigma, positive=False)
         self.r_scale = _setting("r_scale", r_scale, positive=True)
         self.init_sigma = _setting("init_sigma", init_sigma, positive=True)
         self.gate = None if gate is None else _setting("gate", gate, positive=True, infinite=True)
+        self.gate_softness = _setting("gate_softness", gate_softness, positive=False)
 
     def __repr__(self) -> str:
         shown = ", ".join(f"{k}={_shown(getattr(self, k))}"
-                          for k in ("q_scale", "bias_walk", "bias_sigma", "r_scale", "init_sigma", "gate"))
+                          for k in ("q_scale", "bias_walk", "bias_sigma", "r_scale", "init_sigma", "gate",
+                                    "gate_softness"))
         return f"GyroBiasEKF({shown})"
 
     def __call__(self, gyr: np.ndarray, dt: np.ndarray, meas_q: np.ndarray, meas_R: np.ndarray,
@@ -145,6 +171,7 @@ class GyroBiasEKF:
         q_scale, bias_walk, bias_sigma, r_scale, init_sigma = (
             _per_sequence(k, getattr(self, k), B) for k in ("q_scale", "bias_walk", "bias_sigma", "r_scale", "init_sigma"))
         gate = None if self.gate is None else _per_sequence("gate", self.gate, B)[:, None, None]
+        softness = _per_sequence("gate_softness", self.gate_softness, B)[:, None, None]
         first = np.where(use[:, :1], meas_q[:, 0], np.array([1.0, 0.0, 0.0, 0.0]))
         x = first / np.linalg.norm(first, axis=-1, keepdims=True)
         b = np.zeros((B, 3))
@@ -172,7 +199,7 @@ class GyroBiasEKF:
                 S = P[:, :3, :3] + R
                 if gate is not None:
                     d2 = innovation.transpose(0, 2, 1) @ np.linalg.solve(S, innovation)  # (B, 1, 1)
-                    S = P[:, :3, :3] + np.maximum(d2 / gate, 1.0) * R
+                    S = P[:, :3, :3] + inflation(d2 / gate, softness) * R
                 K = np.linalg.solve(S, P[:, :3, :]).transpose(0, 2, 1)  # (B, 6, 3) = P Hᵀ S⁻¹
                 K = K * use[:, k, None, None]
                 d = (K @ innovation)[..., 0]
@@ -182,3 +209,104 @@ class GyroBiasEKF:
                 P = 0.5 * (P + P.transpose(0, 2, 1))
             q_out[:, k], P_out[:, k], b_out[:, k] = x, P[:, :3, :3], b
         return q_out, P_out, b_out
+
+
+class DifferentiableGyroBiasEKF(nn.Module):
+    """:class:`GyroBiasEKF` on torch tensors, differentiable (see the module doc), one setting for the
+    whole batch. Arguments as :class:`GyroBiasEKF`'s (numbers); ``gate_softness > 0`` makes the gate
+    smooth, so the gradient has no jump where an innovation crosses it.
+
+    The reference path takes each step as a few dozen batched torch operations (any device, float32
+    or float64). Without a gradient on the CPU, :meth:`forward` and :meth:`states` run
+    :class:`GyroBiasEKF` (numpy float64) and cast back to the input's dtype.
+    """
+
+    def __init__(self, q_scale: float = 1e-7, bias_walk: float = 1e-10, bias_sigma: float = 0.02,
+                 r_scale: float = 1.0, init_sigma: float = 1.0, gate: Optional[float] = None,
+                 gate_softness: float = 0.0) -> None:
+        super().__init__()
+        values = {"q_scale": q_scale, "bias_walk": bias_walk, "bias_sigma": bias_sigma, "r_scale": r_scale,
+                  "init_sigma": init_sigma, "gate": gate, "gate_softness": gate_softness}
+        for name, value in values.items():
+            if value is not None and np.ndim(value) != 0:
+                raise ValueError(f"DifferentiableGyroBiasEKF: {name} must be one number, got {value}")
+        self.numpy_filter = GyroBiasEKF(**values)  # checks the values
+        for name, value in values.items():
+            setattr(self, name, None if value is None else float(value))
+
+    def extra_repr(self) -> str:
+        return repr(self.numpy_filter)[len("GyroBiasEKF("):-1]
+
+    def forward(self, gyr: torch.Tensor, dt: torch.Tensor, meas_q: torch.Tensor, meas_R: torch.Tensor,
+                update_mask: Optional[torch.Tensor] = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Orientations ``(B, N, 4)`` and ``P_θθ (B, N, 3, 3)`` rad² (the call of
+        :class:`~idol_lightning.filters.orientation_ekf.OrientationEKF`); :meth:`states` adds the bias."""
+        q, P, _ = self.states(gyr, dt, meas_q, meas_R, update_mask)
+        return q, P
+
+    def states(self, gyr: torch.Tensor, dt: torch.Tensor, meas_q: torch.Tensor, meas_R: torch.Tensor,
+               update_mask: Optional[torch.Tensor] = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Filter ``B`` sequences of ``N`` steps: shapes and units as :meth:`GyroBiasEKF.__call__`
+        (``dt`` may be a scalar); returns orientations ``(B, N, 4)``, ``P_θθ (B, N, 3, 3)`` rad² and
+        the bias ``(B, N, 3)`` rad/s."""
+        dt = torch.as_tensor(dt, dtype=gyr.dtype, device=gyr.device)
+        if gyr.ndim != 3 or gyr.shape[-1] != 3:
+            raise ValueError(f"DifferentiableGyroBiasEKF: gyr must be (B, N, 3), got {tuple(gyr.shape)}")
+        B, N = gyr.shape[:2]
+        dt = dt.expand(B, N) if dt.ndim == 0 else dt
+        for name, array, shape in (("dt", dt, (B, N)), ("meas_q", meas_q, (B, N, 4)),
+                                   ("meas_R", meas_R, (B, N, 3, 3))):
+            if tuple(array.shape) != shape:
+                raise ValueError(f"DifferentiableGyroBiasEKF: {name} must be {shape}, got {tuple(array.shape)}")
+        if update_mask is not None and tuple(update_mask.shape) != (B, N):
+            raise ValueError(f"DifferentiableGyroBiasEKF: update_mask must be {(B, N)}, got {tuple(update_mask.shape)}")
+        if _fast_path_applies(gyr, dt, meas_q, meas_R):
+            mask = None if update_mask is None else update_mask.detach().cpu().numpy().astype(bool)
+            out = self.numpy_filter(*(t.detach().double().numpy() for t in (gyr, dt, meas_q, meas_R)), update_mask=mask)
+            return tuple(torch.from_numpy(a).to(gyr.dtype) for a in out)
+        return self._reference(gyr, dt, meas_q, meas_R, update_mask)
+
+    def _reference(self, gyr, dt, meas_q, meas_R, update_mask):
+        """:meth:`states` with torch operations (differentiable, any device)."""
+        B, N = gyr.shape[:2]
+        like = {"dtype": gyr.dtype, "device": gyr.device}
+        eye3, eye6 = torch.eye(3, **like), torch.eye(6, **like)
+        use = torch.ones(B, N, dtype=torch.bool, device=gyr.device) if update_mask is None else update_mask.bool()
+        first = torch.where(use[:, :1], meas_q[:, 0], torch.tensor([1.0, 0.0, 0.0, 0.0], **like))
+        x, b = normalize(first), torch.zeros(B, 3, **like)
+        P = torch.block_diag(self.init_sigma**2 * eye3, self.bias_sigma**2 * eye3).expand(B, 6, 6)
+        Q = torch.block_diag(self.q_scale * eye3, self.bias_walk * eye3)
+        lower = torch.cat([torch.zeros(3, 3, **like), eye3], -1).expand(B, 3, 6)  # F's bias rows [0, I]
+        qs, Ps, bs = [], [], []
+        if N == 0:
+            return gyr.new_zeros(B, 0, 4), gyr.new_zeros(B, 0, 3, 3), gyr.new_zeros(B, 0, 3)
+        for k in range(N):
+            if k:
+                dq = from_rotvec((gyr[:, k] - b) * dt[:, k, None])
+                x = normalize(quat_mul(x, dq))
+                upper = torch.cat([to_rotmat(dq).transpose(-1, -2), -dt[:, k, None, None] * eye3], -1)
+                F = torch.cat([upper, lower], -2)  # [[Rᵀ, −dt·I], [0, I]]
+                P = F @ P @ F.transpose(-1, -2) + Q
+            x, b, P = self._update(x, b, P, meas_q[:, k], meas_R[:, k], use[:, k], eye3)
+            qs.append(x)
+            Ps.append(P[:, :3, :3])
+            bs.append(b)
+        return torch.stack(qs, 1), torch.stack(Ps, 1), torch.stack(bs, 1)
+
+    def _update(self, x, b, P, z, R, use, eye3):
+        """The measurement update of one step (state unchanged where ``use`` is False; the masked
+        measurement is never read, so NaNs there reach neither values nor gradients)."""
+        keep = use[:, None, None]
+        R = self.r_scale * torch.where(keep, R, eye3)
+        innovation = boxminus(torch.where(use[:, None], z, x.detach()), x)[..., None]  # (B, 3, 1)
+        S = P[:, :3, :3] + R
+        if self.gate is not None:
+            d2 = (innovation * torch.linalg.solve(S, innovation)).sum((-2, -1))[:, None, None]
+            u, tau = d2 / self.gate, self.gate_softness
+            factor = 1.0 + tau * torch.logaddexp(torch.zeros_like(u), (u - 1.0) / tau) if tau > 0 else \
+                torch.clamp_min(u, 1.0)
+            S = P[:, :3, :3] + factor * R
+        K = torch.linalg.solve(S, P[:, :3, :]).transpose(-1, -2) * keep  # (B, 6, 3) = P Hᵀ S⁻¹
+        d = (K @ innovation)[..., 0]
+        P = P - K @ P[:, :3, :]
+        return boxplus(x, d[:, :3]), b + d[:, 3:], 0.5 * (P + P.transpose(-1, -2))
