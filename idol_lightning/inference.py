@@ -118,6 +118,15 @@ class OrientationPredictor:
         """
         return self._orientnet_ekf_batch([traj], q_scale, [calibration], r_scale, init_sigma)[0]
 
+    def orientnet_filtered(self, traj: Trajectory, ekf: torch.nn.Module,
+                           calibration: Optional[MagCalibration] = None) -> tuple[np.ndarray, np.ndarray]:
+        """OrientNet fused with the raw gyro by ``ekf``, any filter called as
+        :class:`~idol_lightning.filters.orientation_ekf.OrientationEKF` is (e.g. a joint checkpoint's
+        :class:`~idol_lightning.filters.gyro_bias_ekf.DifferentiableGyroBiasEKF`): ``q (N, 4)``, ``P (N, 3, 3)``."""
+        with torch.no_grad():
+            q_net, cov_net, _ = self.network([self.inputs(traj, calibration)])
+            return self._fuse_batch([traj], q_net, cov_net, ekf)[0]
+
     @torch.no_grad()
     def fuse(self, traj: Trajectory, q_net: np.ndarray, cov_net: np.ndarray, q_scale: float = 0.005,
              r_scale: float = 1.0, init_sigma: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
@@ -169,7 +178,7 @@ class OrientationPredictor:
 
     @staticmethod
     def _fuse_batch(trajectories: Sequence[Trajectory], q_net: torch.Tensor, cov_net: torch.Tensor,
-                    ekf: OrientationEKF) -> list[tuple[np.ndarray, np.ndarray]]:
+                    ekf: torch.nn.Module) -> list[tuple[np.ndarray, np.ndarray]]:
         """``ekf`` over padded network outputs ``(B, N, ...)`` of ``trajectories``; padding masked and dropped."""
         B, N = q_net.shape[:2]
         gyr = torch.zeros(B, N, 3, dtype=torch.float64)
@@ -307,12 +316,16 @@ class PipelinePredictor:
     """The full IDOL pipeline: OrientNet + quaternion EKF (``q_scale`` rad² per step, ``r_scale``,
     ``init_sigma`` rad: :meth:`OrientationPredictor.orientnet_ekf`), the IMU rotated into the world
     frame by that orientation (:func:`~idol_lightning.data.features.world_frame_inputs`), then the
-    position net over chained windows (:class:`PositionPredictor`)."""
+    position net over chained windows (:class:`PositionPredictor`). ``ekf``: another filter in place
+    of that EKF (a joint checkpoint's ``bias_gated`` one; whole recordings only, no streams);
+    ``cov_scale``: factor on the EKF's ``P``."""
 
     def __init__(self, orientation: OrientationPredictor, position: PositionPredictor, q_scale: float = 0.005,
-                 r_scale: float = 1.0, init_sigma: float = 1.0) -> None:
+                 r_scale: float = 1.0, init_sigma: float = 1.0, ekf: Optional[torch.nn.Module] = None,
+                 cov_scale: float = 1.0) -> None:
         self.orientation, self.position = orientation, position
         self.q_scale, self.r_scale, self.init_sigma = q_scale, r_scale, init_sigma
+        self.ekf, self.cov_scale = ekf, float(cov_scale)
 
     @classmethod
     def from_checkpoints(cls, orientation_checkpoint: str | Path, position_checkpoint: str | Path,
@@ -339,14 +352,19 @@ class PipelinePredictor:
         if not calibrations:
             raise ValueError(f"{path}: checkpoint has no magnetometer calibration (was it written by train.py?)")
         hp = module.hparams
+        ekf = None if isinstance(module.ekf, OrientationEKF) else module.ekf
         return cls(OrientationPredictor(OrientationModule(net=module.orientnet), calibrations),
-                   PositionPredictor(module, window), hp.q_scale, hp.r_scale, hp.init_sigma)
+                   PositionPredictor(module, window), hp.q_scale, hp.r_scale, hp.init_sigma, ekf,
+                   hp.get("cov_scale", 1.0))
 
     def predict(self, traj: Trajectory, start_xy: Sequence[float] = (0.0, 0.0),
                 calibration: Optional[MagCalibration] = None) -> PipelineOutput:
         """The whole recording at once; positions start at ``start_xy`` m (world x-y) at its first sample."""
-        q, P = self.orientation.orientnet_ekf(traj, self.q_scale, calibration, self.r_scale, self.init_sigma)
-        return PipelineOutput(q, P, self.position.positions(traj, q, start_xy), np.asarray(traj.t), 0)
+        if self.ekf is None:
+            q, P = self.orientation.orientnet_ekf(traj, self.q_scale, calibration, self.r_scale, self.init_sigma)
+        else:
+            q, P = self.orientation.orientnet_filtered(traj, self.ekf, calibration)
+        return PipelineOutput(q, self.cov_scale * P, self.position.positions(traj, q, start_xy), np.asarray(traj.t), 0)
 
     def stream(self, start_xy: Sequence[float] = (0.0, 0.0), calibration: Optional[MagCalibration] = None,
                backend: str = BACKENDS[0]) -> "PipelineStream":
@@ -376,6 +394,9 @@ class PipelineStream:
 
     def __init__(self, pipeline: PipelinePredictor, start_xy: Sequence[float] = (0.0, 0.0),
                  calibration: Optional[MagCalibration] = None, backend: str = BACKENDS[0]) -> None:
+        if pipeline.ekf is not None:
+            raise ValueError(f"PipelineStream: streams run the paper's EKF only; this pipeline's filter is "
+                             f"{pipeline.ekf!r} (use PipelinePredictor.predict on whole recordings)")
         self.pipeline = pipeline
         self.backend = check_backend(backend)
         self.window = pipeline.position.window
@@ -399,6 +420,7 @@ class PipelineStream:
         if self._flushed:
             raise ValueError(f"{chunk.meta.source}: the stream was flushed; start a new one for new data")
         q, P = self.orientation.push(chunk)
+        P = self.pipeline.cov_scale * P
         self._x = torch.cat([self._x, torch.from_numpy(world_frame_inputs(chunk, q))])
         self._dt = torch.cat([self._dt, _dt(chunk.t, self._t_last)])
         self._t = np.concatenate([self._t, chunk.t])

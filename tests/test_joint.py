@@ -63,6 +63,68 @@ def test_joint_fast_dev_run_through_train_py(runs, tiny_root):
     assert np.isfinite(frame[["posX", "posY", "orientW"]].to_numpy()).all()
 
 
+def test_joint_fast_dev_run_with_the_bias_gated_ekf_through_train_py(runs, tiny_root):
+    """The tables' filter inside the joint model (task.ekf=bias_gated), its settings from a Table-1
+    record; the checkpoint keeps them, and the joint method runs it on whole recordings."""
+    import json
+
+    from test_train_loop import _run
+
+    record = runs["tmp"] / "tuning.json"
+    record.write_text(json.dumps({"orientnet_ekf_bias": {"q_scale": 1e-6, "r_scale": 10.0, "cov_scale": 4.0}}))
+    out = runs["tmp"] / "joint_bias"
+    _run("train.py", ["+experiment=idol_joint", "+debug=fast_dev_run", f"data.root={tiny_root}",
+                      f"task.orientation_checkpoint={runs['orientation']}",
+                      f"task.position_checkpoint={runs['position']}", "callbacks.curriculum.start=200",
+                      "callbacks.curriculum.end=200", "task.test_window=500", "task.ekf=bias_gated",
+                      f"task.ekf_record={record}", f"hydra.run.dir={out}"], runs["tmp"])
+    files = sorted((out / "predictions").rglob("*.feather"))
+    assert files, "the joint test stage wrote no prediction files"
+    assert np.isfinite(pd.read_feather(files[0])[["posX", "posY", "orientW"]].to_numpy()).all()
+    (checkpoint,) = sorted((out / "checkpoints").glob("*.ckpt"))[-1:]
+    module = JointModule.load_from_checkpoint(str(checkpoint), map_location="cpu")
+    assert type(module.ekf).__name__ == "DifferentiableGyroBiasEKF"
+    assert (module.ekf.q_scale, module.ekf.r_scale, module.hparams.cov_scale) == (1e-6, 10.0, 4.0)
+    assert "ekf_record" not in module.hparams
+
+
+@pytest.mark.parametrize("ekf", ["paper", "bias_gated"])
+def test_position_gradients_reach_orientnet_through_either_ekf(ekf):
+    module = JointModule(orientnet_config=SMALL_ORIENTNET, net_config=SMALL_POSITION_NET, orientation_weight=0.0,
+                         ekf=ekf, q_scale=1e-6, r_scale=10.0)
+    module.train()
+    loss = module.training_step(_batch(T=30), 0)
+    loss.backward()
+    grads = [p.grad for p in module.orientnet.parameters() if p.grad is not None]
+    assert grads and all(torch.isfinite(g).all() for g in grads) and any(g.abs().sum() > 0 for g in grads)
+
+
+def test_the_ekf_record_and_its_errors(tmp_path):
+    import json
+
+    from idol_lightning.modules.joint_module import read_ekf_record
+
+    path = tmp_path / "tuning.json"
+    path.write_text(json.dumps({
+        "orientnet_ekf_bias": {"q_scale": 1e-7, "r_scale": 100.0, "cov_scale": 3.0, "rmse": 0.1},
+        "orientnet_ekf_chosen": {"variant": "gate99", "q_scale": 5e-3, "r_scale": 1.0, "cov_scale": 2.0,
+                                 "gyro_bias": {"bias_walk": 0.0, "bias_sigma": 0.0, "gate": 11.34}},
+        "paper_chosen": {"variant": "paper", "q_scale": 5e-3, "r_scale": 3.0, "gyro_bias": None}}))
+    assert read_ekf_record(str(path), "orientnet_ekf_bias") == {"q_scale": 1e-7, "r_scale": 100.0, "cov_scale": 3.0}
+    assert read_ekf_record(str(path), "orientnet_ekf_chosen") == {
+        "q_scale": 5e-3, "r_scale": 1.0, "cov_scale": 2.0, "ekf": "bias_gated", "bias_walk": 0.0,
+        "bias_sigma": 0.0, "gate": 11.34}
+    assert read_ekf_record(str(path), "paper_chosen")["ekf"] == "paper"
+    with pytest.raises(ValueError, match="no record of method 'missing'"):
+        read_ekf_record(str(path), "missing")
+    with pytest.raises(ValueError, match="cannot read it as JSON"):
+        read_ekf_record(str(tmp_path / "absent.json"), "orientnet_ekf_bias")
+    with pytest.raises(ValueError, match="task.ekf='kalman'"):
+        JointModule(orientnet_config=SMALL_ORIENTNET, net_config=SMALL_POSITION_NET, ekf="kalman")
+    with pytest.raises(ValueError, match="gate must be"):
+        JointModule(orientnet_config=SMALL_ORIENTNET, net_config=SMALL_POSITION_NET, ekf="bias_gated", gate=-1.0)
+
+
 def test_checkpoints_are_required_and_named():
     with pytest.raises(ValueError, match="task.orientation_checkpoint"):
         JointModule(position_checkpoint="x.ckpt")

@@ -6,6 +6,8 @@
 #       task.position_checkpoint=<position run>/checkpoints/epoch_XXX.ckpt
 #   ... task.freeze_orientnet=true             # OrientNet fixed: the position net adapts to the learned orientation
 #   ... callbacks.curriculum.start=100         # a growing window instead (100 → 2000 over callbacks.curriculum.duration)
+#   ... task.ekf=bias_gated task.ekf_record=outputs/table1/<preset>/building1/tuning.json
+#                                              # the tables' gated bias-state EKF (differentiable), at Table 1's choice
 # The networks come from the two checkpoints (their sizes too: the model group is not used).
 defaults:
   - override /task: joint
