@@ -32,6 +32,7 @@ idol_ground_truth:       # the same position net on the ground-truth orientation
     _target_: idol_lightning.methods.orientation.sources.GroundTruthOrientation
 idol_joint:              # IDOL fine-tuned end to end (+experiment=idol_joint): its own OrientNet + EKF and position net
   _target_: idol_lightning.methods.position.joint.JointMethod
+  runs: idol_joint       # its runs: outputs/position/PRESET/idol_joint/<building> (docs/position.md, joint fine-tuning)
   checkpoint: null       # a JointModule run's checkpoint
 
 # The learned baselines (paper: all of them take the phone API's orientation; Table 4 swaps it for ours
