@@ -3,7 +3,7 @@
 ``PROJECT_ROOT`` is the checkout that holds ``conf/`` (the parent of this package). The config
 resolver ``${idol.project_root:}`` returns it; ``conf/paths/default.yaml`` puts the data
 (``data/``) and run folders (``outputs/``) under it unless the environment variable ``IDOL_ROOT``
-names another root; ``${idol.phones_suffix:<mode>}``, ``${idol.field_suffix:<model>}`` and ``${idol.api_suffix:<model>}`` name a simulated root after its phones, building field and phone API
+names another root; ``${idol.phones_suffix:<mode>}``, ``${idol.field_suffix:<model>}`` and ``${idol.api_suffix:<model>}`` (and ``${idol.site_suffix:<site>}``) name a simulated root after its phones, building field, phone API (and site field)
 (``conf/data/sim.yaml``). Registered on import of :mod:`idol_lightning`.
 """
 from __future__ import annotations
@@ -27,6 +27,8 @@ def register_resolvers() -> None:
         OmegaConf.register_new_resolver("idol.field_suffix", field_suffix)
     if not OmegaConf.has_resolver("idol.api_suffix"):
         OmegaConf.register_new_resolver("idol.api_suffix", api_suffix)
+    if not OmegaConf.has_resolver("idol.site_suffix"):
+        OmegaConf.register_new_resolver("idol.site_suffix", site_suffix)
     if not OmegaConf.has_resolver("idol.required"):
         OmegaConf.register_new_resolver("idol.required", required)
     if not OmegaConf.has_resolver("idol.run_tags"):
@@ -52,6 +54,12 @@ def api_suffix(api: str) -> str:
     (``data.simulate.api``): none for ``vqf`` (the root written before API models could be chosen),
     else ``-api_<model>``."""
     return "" if api == "vqf" else f"-api_{api}"
+
+
+def site_suffix(site: str) -> str:
+    """The folder-name suffix of a root simulated with the site field ``site`` (``data.simulate.site``):
+    none for ``default`` (the root written before sites could be chosen), else ``-site_<site>``."""
+    return "" if site == "default" else f"-site_{site}"
 
 
 def required(what: str) -> None:

@@ -1,13 +1,15 @@
 # The embedded default: the simulator writes an IDOL-layout root on first use, read by the IDOL reader.
 _target_: idol_lightning.data.datamodule.OrientationDataModule
-root: ${paths.data_dir}/sim-${data.simulate.preset}-seed${data.simulate.seed}${idol.phones_suffix:${data.simulate.phones}}${idol.field_suffix:${data.simulate.field}}${idol.api_suffix:${data.simulate.api}}
+root: ${paths.data_dir}/sim-${data.simulate.preset}-seed${data.simulate.seed}${idol.phones_suffix:${data.simulate.phones}}${idol.field_suffix:${data.simulate.field}}${idol.api_suffix:${data.simulate.api}}${idol.site_suffix:${data.simulate.site}}
 dataset: idol
 simulate:
   preset: mini       # tiny | mini | paper
   seed: 0
-  phones: single     # single | per_subject | unseen (the unknown subjects' phone models unseen); docs/data.md
+  phones: single     # single | per_subject | unseen (the unknown subjects' phone models unseen)
+                     # | budget_android (each subject a unit of an LG Nexus 5-like phone); docs/data.md
   field: dipoles     # dipoles | structural: the buildings' magnetic field model (docs/data.md)
   api: vqf           # vqf | realistic: the phone's own orientation (iphoneOrient*), realistic = as poor as real phones
+  site: default      # default (48–52 µT, 58–64°) | tyrex_room (40–45 µT, 55–61°): the Earth field's range
 buildings: [1]
 fit_splits: [train]
 test_splits: [known]

@@ -36,7 +36,7 @@ def _simulate(args: argparse.Namespace) -> int:
     from idol_lightning.data.simulator import simulate_dataset
 
     summary = simulate_dataset(args.out, preset=args.preset, seed=args.seed, phones=args.phones, field=args.field,
-                               api=args.api)
+                               api=args.api, site=args.site)
     table = Table(title=f"simulated preset {summary['preset']} (seed {summary['seed']}, phones {summary['phones']}, "
                         f"field {summary['field']}, api {summary['api']}) "
                         f"into {summary['out_dir']}")
@@ -171,7 +171,8 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--phones", default="single", metavar="{single,per_subject,unseen}",
                      help="single: one phone records everything (default); per_subject: each subject carries "
                           "its own phone unit of a model drawn from 8 models; unseen: as per_subject, but the "
-                          "unknown subjects' phones are of models no known subject carries (docs/data.md)")
+                          "unknown subjects' phones are of models no known subject carries; budget_android: each "
+                          "subject its own unit of an LG Nexus 5-like phone (docs/data.md)")
     sim.add_argument("--field", default="dipoles", metavar="{dipoles,structural}",
                      help="the buildings' magnetic field: dipoles (steel dipoles in the walls; default) or "
                           "structural (rebar slabs, columns, beams and DC conduits from physics; docs/data.md)")
@@ -179,6 +180,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="the phone's own orientation (iphoneOrient*): vqf (causal VQF, near-exact hard iron; "
                           "default) or realistic (an Android-like OS hard-iron estimate and fusion that accepts "
                           "disturbed fields, as poor as real phones; docs/data.md)")
+    sim.add_argument("--site", default="default", metavar="{default,tyrex_room}",
+                     help="the range of the buildings' Earth field: default (48-52 uT, inclination 58-64 deg) or "
+                          "tyrex_room (40-45 uT, 55-61 deg: the Tyrex Nexus 5 recordings' room; docs/data.md)")
     sim.set_defaults(func=_simulate)
     val = sub.add_parser("validate", help="read every trajectory of a root and report problems",
                          description="Read every trajectory of a dataset root as training would (columns, "

@@ -149,14 +149,36 @@ class Building:
         return out
 
 
-def earth_field(rng: np.random.Generator) -> np.ndarray:
-    """Earth field (µT, building frame): 48–52 µT, inclination 58–64°, north at a random heading.
+#: The site's undisturbed field, ``data.simulate.site``: ranges (µT, inclination °) drawn uniformly.
+#: ``default``: 48–52 µT, 58–64° (mid-latitude Europe and North America, the World Magnetic Model).
+#: ``tyrex_room``: 40–45 µT, 55–61°, the room of the Tyrex LG Nexus 5 recordings: the range of the
+#: per-file estimates from its ``train/`` NoDist files (40.0–44.8 µT, 55.4–60.4°; docs/real_phones.md)
+#: and its README's 42 µT, 58.9° over all NoDist files (a property of the room, not a score).
+SITE_FIELDS: dict[str, tuple[tuple[float, float], tuple[float, float]]] = {
+    "default": ((48.0, 52.0), (58.0, 64.0)),
+    "tyrex_room": ((40.0, 45.0), (55.0, 61.0)),
+}
+
+
+def check_site(site: str) -> str:
+    """``site`` if it is one of :data:`SITE_FIELDS`; else a :class:`ValueError` naming the choices."""
+    if site not in SITE_FIELDS:
+        raise ValueError(f"site={site!r} (data.simulate.site, idol-data simulate --site) is not a site field; "
+                         f"choose one of {', '.join(SITE_FIELDS)}")
+    return site
+
+
+def earth_field(rng: np.random.Generator, site: str = "default") -> np.ndarray:
+    """Earth field (µT, building frame) of ``site`` (:data:`SITE_FIELDS`; ``default`` 48–52 µT,
+    inclination 58–64°), north at a random heading. Every site draws the same three numbers from
+    ``rng``, so the rest of the building does not depend on ``site``.
 
     The heading of magnetic north in the building frame combines the building's orientation and the
     local declination (a few degrees), neither of which matters separately here.
     """
-    magnitude = rng.uniform(48.0, 52.0)
-    inclination = np.deg2rad(rng.uniform(58.0, 64.0))
+    (f_lo, f_hi), (i_lo, i_hi) = SITE_FIELDS[check_site(site)]
+    magnitude = rng.uniform(f_lo, f_hi)
+    inclination = np.deg2rad(rng.uniform(i_lo, i_hi))
     north = rng.uniform(-np.pi, np.pi)
     h = magnitude * np.cos(inclination)
     return np.array([h * np.cos(north), h * np.sin(north), -magnitude * np.sin(inclination)])
@@ -426,12 +448,13 @@ def structural_field_on_grid(spec: StructuralSpec, nodes: np.ndarray, edges: np.
 
 
 @functools.lru_cache(maxsize=8)
-def make_building(number: int, seed: int = 0, field: str = "dipoles") -> Building:
+def make_building(number: int, seed: int = 0, field: str = "dipoles", site: str = "default") -> Building:
     """Building ``number`` (1, 2 or 3) of the dataset generated with ``seed`` (cached; do not mutate).
 
     ``field``: ``"dipoles"`` (the default: steel dipoles along the walls and hot spots) or
     ``"structural"`` (the hot spots, with the walls' steel as slabs, columns, beams and conduits;
-    the same plan, Earth field and hot spots).
+    the same plan, Earth field and hot spots). ``site`` (:data:`SITE_FIELDS`): the range the Earth
+    field is drawn from (the same plan; the steel is induced by that field).
     """
     if number not in BUILDING_SPECS:
         raise ValueError(f"unknown building {number!r}; the simulator has {sorted(BUILDING_SPECS)}")
@@ -439,7 +462,7 @@ def make_building(number: int, seed: int = 0, field: str = "dipoles") -> Buildin
         raise ValueError(f"unknown field model {field!r}; choose one of {list(FIELD_MODELS)}")
     spec = BUILDING_SPECS[number]
     rng = np.random.default_rng(np.random.SeedSequence([seed, 1, number]))
-    b_earth = earth_field(rng)
+    b_earth = earth_field(rng, site)
     nodes, edges = corridor_graph(spec, rng)
     positions, moments = steel_dipoles(spec, nodes, edges, b_earth, rng)
     if field == "structural":  # the structure replaces the wall dipoles; the hot spots stay

@@ -32,12 +32,12 @@ from idol_lightning.data.idol_layout import (
 )
 from idol_lightning.data.simulator.api_filter import api_orientation, check_api_model
 from idol_lightning.data.simulator.api_realistic import START_HARD_IRON_ERROR_UT, realistic_api_orientation
-from idol_lightning.data.simulator.buildings import FIELD_MODELS, Building, make_building
+from idol_lightning.data.simulator.buildings import FIELD_MODELS, SITE_FIELDS, Building, make_building
 from idol_lightning.data.simulator.motion import DT, RATE, simulate_motion
 from idol_lightning.data.simulator.noise import smooth_noise
 from idol_lightning.data.simulator.phones import Phone, check_phone_mode, make_phones
 from idol_lightning.data.simulator.presets import get_preset
-from idol_lightning.data.simulator.sensors import RIG_IMU, imu_readings, magnetometer_readings
+from idol_lightning.data.simulator.sensors import RIG_IMU, imu_readings, magnetometer_readings, resampled_from
 from idol_lightning.data.simulator.subjects import Subject, make_subjects, subject_pool
 from idol_lightning.data.simulator.writer import folder_path, write_metadata, write_recording
 from idol_lightning.geometry.quaternion import from_rotmat, from_rotvec, from_yaw, normalize, quat_conj, quat_mul
@@ -70,7 +70,7 @@ def simulate_recording(building: Building, subject: Subject, duration: float, rn
     magnetometer = dataclasses.replace(phone.magnetometer,
                                        hard_iron=phone.magnetometer.hard_iron + rng.normal(0.0, HARD_IRON_DRIFT, 3))
     acc, gyr = phone.imu_readings(motion.specific_force, motion.omega, rng)
-    mag = magnetometer_readings(motion.q, building.field(motion.p), magnetometer, rng)
+    mag = resampled_from(magnetometer_readings(motion.q, building.field(motion.p), magnetometer, rng), phone.mag_rate)
     if api == "vqf":
         hard_iron_estimate = magnetometer.hard_iron + rng.normal(0.0, API_HARD_IRON_ERROR, 3)
         api_yaw = float(rng.uniform(-np.pi, np.pi))
@@ -132,7 +132,7 @@ def _prepare_output(out_dir: Path) -> None:
 
 
 def simulate_dataset(out_dir: Path, preset: str = "mini", seed: int = 0, phones: str = "single",
-                     field: str = "dipoles", api: str = "vqf") -> dict:
+                     field: str = "dipoles", api: str = "vqf", site: str = "default") -> dict:
     """Write a simulated dataset in the IDOL layout to ``out_dir``; returns a summary.
 
     ``phones`` (:data:`~idol_lightning.data.simulator.phones.PHONE_MODES`): ``"single"`` one phone
@@ -146,7 +146,10 @@ def simulate_dataset(out_dir: Path, preset: str = "mini", seed: int = 0, phones:
     (:data:`~idol_lightning.data.simulator.api_filter.API_MODELS`): the phone's own orientation,
     ``"vqf"`` (the default: the files written before API models could be chosen) or ``"realistic"``
     (an Android-like OS hard-iron estimate and fusion; docs/data.md); only ``iphoneOrient*`` and the
-    records differ. Same ``(preset, seed, phones, field, api)`` → byte-identical files. The summary holds the number of files, hours per ``building{b}`` and split, total hours
+    records differ. ``site`` (:data:`~idol_lightning.data.simulator.buildings.SITE_FIELDS`): the range
+    each building's Earth field is drawn from, ``"default"`` (the files written before sites could be
+    chosen) or ``"tyrex_room"`` (the Tyrex recordings' room, 40–45 µT, 55–61°). Same
+    ``(preset, seed, phones, field, api, site)`` → byte-identical files. The summary holds the number of files, hours per ``building{b}`` and split, total hours
     and the seconds taken. Torch runs single-threaded meanwhile (its per-call threading costs more
     than it gains on these elementwise operations).
     """
@@ -155,23 +158,26 @@ def simulate_dataset(out_dir: Path, preset: str = "mini", seed: int = 0, phones:
         raise ConfigError(f"field={field!r} (data.simulate.field, idol-data simulate --field) is not a building "
                           f"field model; choose one of {', '.join(FIELD_MODELS)}")
     check_api_model(api)
+    if site not in SITE_FIELDS:
+        raise ConfigError(f"site={site!r} (data.simulate.site, idol-data simulate --site) is not a site field; "
+                          f"choose one of {', '.join(SITE_FIELDS)}")
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
-        return _simulate_dataset(Path(out_dir), preset, seed, phones, field, api)
+        return _simulate_dataset(Path(out_dir), preset, seed, phones, field, api, site)
     finally:
         torch.set_num_threads(threads)
 
 
 def simulate_if_absent(out_dir: Path, preset: str = "mini", seed: int = 0, phones: str = "single",
-                       field: str = "dipoles", api: str = "vqf") -> Optional[dict]:
+                       field: str = "dipoles", api: str = "vqf", site: str = "default") -> Optional[dict]:
     """:func:`simulate_dataset` into ``out_dir`` unless it already holds files; returns the summary, or
     None when nothing was simulated.
 
     Safe when several processes start at once on the same ``out_dir`` (``make -j`` trainings on a fresh
     checkout): each simulates into a private sibling folder and renames it into place, so ``out_dir``
     only ever appears complete; a process that finds it already renamed by another discards its own
-    copy (the simulation is deterministic in ``preset``, ``seed``, ``phones``, ``field``, ``api``: the copies
+    copy (the simulation is deterministic in ``preset``, ``seed``, ``phones``, ``field``, ``api``, ``site``: the copies
     are the same data)."""
     out_dir = Path(out_dir)
     if out_dir.exists() and any(out_dir.iterdir()):
@@ -179,7 +185,7 @@ def simulate_if_absent(out_dir: Path, preset: str = "mini", seed: int = 0, phone
     partial = out_dir.with_name(f".{out_dir.name}.partial-{os.getpid()}")
     shutil.rmtree(partial, ignore_errors=True)
     try:
-        summary = simulate_dataset(partial, preset=preset, seed=seed, phones=phones, field=field, api=api)
+        summary = simulate_dataset(partial, preset=preset, seed=seed, phones=phones, field=field, api=api, site=site)
         try:
             os.rename(partial, out_dir)  # atomic; replaces an empty out_dir, fails on a complete one
         except OSError:
@@ -191,7 +197,7 @@ def simulate_if_absent(out_dir: Path, preset: str = "mini", seed: int = 0, phone
     return {**summary, "out_dir": str(out_dir)}
 
 
-def _simulate_dataset(out_dir: Path, preset: str, seed: int, phones: str, field: str, api: str) -> dict:
+def _simulate_dataset(out_dir: Path, preset: str, seed: int, phones: str, field: str, api: str, site: str) -> dict:
     start = time.perf_counter()
     spec = get_preset(preset)
     _prepare_output(out_dir)
@@ -201,7 +207,7 @@ def _simulate_dataset(out_dir: Path, preset: str, seed: int, phones: str, field:
     records: dict[str, dict] = {}
     hours: dict[str, dict[str, float]] = {}
     for b, split in spec.folders:
-        building = buildings[b] = make_building(b, seed, field)
+        building = buildings[b] = make_building(b, seed, field, site)
         rng = np.random.default_rng(np.random.SeedSequence([seed, 3, b, SPLITS.index(split)]))
         pool = subject_pool(split)
         n_files = spec.files[(b, split)]
@@ -240,6 +246,8 @@ def _simulate_dataset(out_dir: Path, preset: str, seed: int, phones: str, field:
         description["field_model"] = field
     if api != "vqf":  # vqf: the description written before API models could be chosen
         description["api_model"] = api
+    if site != "default":  # default: the description written before sites could be chosen
+        description["site"] = site
     (out_dir / SIMULATION_FILE).write_text(json.dumps(description, indent=1) + "\n")
     return {
         "out_dir": str(out_dir),
@@ -248,6 +256,7 @@ def _simulate_dataset(out_dir: Path, preset: str, seed: int, phones: str, field:
         "phones": phones,
         "field": field,
         "api": api,
+        "site": site,
         "files": len(records),
         "hours": hours,
         "total_hours": float(sum(sum(h.values()) for h in hours.values())),

@@ -6,7 +6,10 @@
 could be chosen. ``per_subject``: each subject carries one phone *unit* of a *model* drawn from
 :data:`PHONE_MODELS`. ``unseen``: the same, but the known subjects (building 1 ``train/`` and every
 ``known/`` folder) draw from :data:`SEEN_MODELS` and the unknown subjects from :data:`UNSEEN_MODELS`,
-so that an ``unknown/`` test folder is also a test on devices never trained on.
+so that an ``unknown/`` test folder is also a test on devices never trained on. ``budget_android``:
+each subject carries its own unit of :data:`BUDGET_ANDROID`, a phone of the LG Nexus 5's kind
+(InvenSense MPU-6515 IMU, AKM AK8963 magnetometer): large gyro zero-rate offsets, an accelerometer
+that clips at ±2 g, hundreds of µT of hard iron and a 50 Hz magnetometer resampled to 100 Hz.
 
 A model gives error magnitudes (1σ per axis unless noted); a unit draws its own values from them:
 a fixed gyro and accelerometer bias and scale-factor error, a hard-iron offset of random direction
@@ -19,16 +22,21 @@ other draw of the simulation: motion, buildings and noise sequences stay those o
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from typing import Optional
 
 import numpy as np
 
 from idol_lightning.config_schema import ConfigError
+from idol_lightning.data.simulator.motion import RATE
 from idol_lightning.data.simulator.sensors import (
     PHONE_IMU, ImuErrorModel, Magnetometer, imu_readings, make_phone_magnetometer, soft_iron_matrix,
 )
 from idol_lightning.data.simulator.subjects import N_SUBJECTS, UNKNOWN_SUBJECTS
 
-PHONE_MODES = ("single", "per_subject", "unseen")
+PHONE_MODES = ("single", "per_subject", "unseen", "budget_android")
+#: m/s², the LG Nexus 5 accelerometer's saturation (±2 g range: 19.55 m/s², 1.994 g, measured on the
+#: Tyrex recordings' plateaus; docs/real_phones.md).
+NEXUS5_ACC_CLIP = 19.55
 
 
 @dataclass(frozen=True)
@@ -50,6 +58,8 @@ class PhoneModel:
     hard_iron: float  # µT, typical |hard iron| of a unit (drawn uniformly in 0.5–1.5 × this)
     soft_iron_scale: float  # soft-iron diagonal 1 ± this (uniform)
     soft_iron_skew: float  # soft-iron off-diagonal ± this (uniform)
+    acc_range: Optional[float] = None  # m/s², readings clip at ± this per axis (None: no clipping)
+    mag_rate: float = RATE  # Hz, the magnetometer's own rate, linearly resampled to the 100 Hz grid
 
     @property
     def recording_errors(self) -> ImuErrorModel:
@@ -80,6 +90,24 @@ PHONE_MODELS: tuple[PhoneModel, ...] = (
 SEEN_MODELS = PHONE_MODELS[:5]
 UNSEEN_MODELS = PHONE_MODELS[5:]
 
+#: ``budget_android``: a phone of the LG Nexus 5's kind. Sources (1σ per axis unless noted):
+#: gyro (InvenSense MPU-6515, MPU-6500 family data sheet): initial zero-rate output tolerance ±5 °/s
+#: (0.087 rad/s) taken as 2σ, 0.04 rad/s, which puts the Nexus 5's measured z offset of 0.07 rad/s
+#: (Tyrex README, static recordings on four days) at 1.75σ; that offset changed by ≤ 0.003 rad/s
+#: between days (turn-on); total RMS noise 0.1 °/s (0.002 rad/s); sensitivity tolerance ±3 % (2σ).
+#: Accelerometer (same part): zero-g offset ±60 mg (x, y), ±80 mg (z) as 2σ, 0.3 m/s² (the README
+#: measures axis errors of about 0.2 m/s²); noise 300 µg/√Hz over 50 Hz, 0.02 m/s²; sensitivity ±3 %
+#: (2σ); range ±2 g as the Nexus 5 configures it, clipping at :data:`NEXUS5_ACC_CLIP`.
+#: Magnetometer (AKM AK8963): 0.15 µT per LSB (16 bit) and 0.5 µT noise (the README's NoDist fit
+#: residual, 1.8 µT RMS including the room's own non-uniformity, bounds it); hard iron |h| 200–600 µT
+#: (0.5–1.5 × 400 µT, random direction: the Nexus 5's unit measures (60, −55…−74, 410) µT, |h| ≈ 420);
+#: soft iron as the single phone's; sampled at 50 Hz (the Nexus 5's 49.6 Hz) and linearly resampled
+#: to 100 Hz, as the Tyrex files were. Bias walks as the budget models above.
+BUDGET_ANDROID = PhoneModel("mpu6515-ak8963", gyro_noise=0.002, gyro_bias=0.04, gyro_turn_on=0.003,
+                            gyro_bias_walk=3e-4, gyro_scale=0.015, acc_noise=0.02, acc_bias=0.3, acc_turn_on=0.02,
+                            acc_bias_walk=1.5e-3, acc_scale=0.015, mag_noise=0.5, hard_iron=400.0,
+                            soft_iron_scale=0.05, soft_iron_skew=0.02, acc_range=NEXUS5_ACC_CLIP, mag_rate=50.0)
+
 
 @dataclass(frozen=True)
 class Phone:
@@ -93,13 +121,18 @@ class Phone:
     acc_bias: np.ndarray
     gyro_scale: np.ndarray
     acc_scale: np.ndarray
+    acc_range: Optional[float] = None  # m/s², readings clip at ± this (None: no clipping)
+    mag_rate: float = RATE  # Hz, the magnetometer's own rate before resampling to 100 Hz
 
     def imu_readings(self, specific_force: np.ndarray, omega: np.ndarray,
                      rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         """Noisy ``(acc m/s², gyr rad/s)`` ``(N, 3)`` of this unit from the true specific force and body rate."""
         acc, gyr = imu_readings(specific_force * (1.0 + self.acc_scale), omega * (1.0 + self.gyro_scale),
                                 self.recording_errors, rng)
-        return acc + self.acc_bias, gyr + self.gyro_bias
+        acc = acc + self.acc_bias
+        if self.acc_range is not None:
+            acc = np.clip(acc, -self.acc_range, self.acc_range)
+        return acc, gyr + self.gyro_bias
 
     def to_dict(self) -> dict:
         """JSON-ready description (``simulation.json``): the model's name and error magnitudes and the unit's
@@ -108,7 +141,9 @@ class Phone:
                 "mag_noise_uT": self.magnetometer.noise, "hard_iron_uT": self.magnetometer.hard_iron.tolist(),
                 "soft_iron": self.magnetometer.soft_iron.tolist(), "gyro_bias_rad_s": self.gyro_bias.tolist(),
                 "acc_bias_m_s2": self.acc_bias.tolist(), "gyro_scale": self.gyro_scale.tolist(),
-                "acc_scale": self.acc_scale.tolist()}
+                "acc_scale": self.acc_scale.tolist(),
+                **({} if self.acc_range is None else {"acc_range_m_s2": self.acc_range}),
+                **({} if self.mag_rate == RATE else {"mag_rate_hz": self.mag_rate})}
 
 
 def draw_phone(model: PhoneModel, rng: np.random.Generator) -> Phone:
@@ -121,7 +156,8 @@ def draw_phone(model: PhoneModel, rng: np.random.Generator) -> Phone:
                                 noise=model.mag_noise)
     return Phone(model=model.name, recording_errors=model.recording_errors, magnetometer=magnetometer,
                  gyro_bias=model.gyro_bias * rng.standard_normal(3), acc_bias=model.acc_bias * rng.standard_normal(3),
-                 gyro_scale=model.gyro_scale * rng.standard_normal(3), acc_scale=model.acc_scale * rng.standard_normal(3))
+                 gyro_scale=model.gyro_scale * rng.standard_normal(3), acc_scale=model.acc_scale * rng.standard_normal(3),
+                 acc_range=model.acc_range, mag_rate=model.mag_rate)
 
 
 def check_phone_mode(phones: str) -> str:
@@ -144,7 +180,7 @@ def make_phones(seed: int, phones: str = "single") -> tuple[Phone, ...]:
     units = []
     for subject in range(N_SUBJECTS):
         rng = np.random.default_rng(np.random.SeedSequence([seed, 5, subject]))
-        pool = PHONE_MODELS if phones == "per_subject" else (
+        pool = {"per_subject": PHONE_MODELS, "budget_android": (BUDGET_ANDROID,)}.get(phones) or (
             UNSEEN_MODELS if subject in UNKNOWN_SUBJECTS else SEEN_MODELS)
         units.append(draw_phone(pool[int(rng.integers(len(pool)))], rng))
     return tuple(units)

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from idol_lightning.data.simulator.motion import DT
+from idol_lightning.data.simulator.motion import DT, RATE
 from idol_lightning.geometry.quaternion import quat_conj, quat_rotate
 
 
@@ -81,3 +81,19 @@ def magnetometer_readings(q: np.ndarray, field_world: np.ndarray, magnetometer: 
     """Raw readings (µT) of the field ``field_world (N, 3)`` seen by a device at orientation ``q``."""
     b_device = quat_rotate(quat_conj(q), field_world)
     return b_device @ magnetometer.soft_iron.T + magnetometer.hard_iron + magnetometer.noise * rng.standard_normal(b_device.shape)
+
+
+def resampled_from(readings: np.ndarray, rate: float) -> np.ndarray:
+    """``readings (N, 3)`` on the 100 Hz grid as a sensor sampling at ``rate`` Hz delivers them once
+    linearly resampled onto that grid: every ``100 / rate``-th sample kept (an integer step), the
+    samples between interpolated, those after the last kept one held. ``rate`` 100: unchanged."""
+    step = RATE / rate
+    if step < 1.0 or abs(step - round(step)) > 1e-9:
+        raise ValueError(f"sensor rate {rate} Hz: must divide {RATE:g} Hz")
+    step = int(round(step))
+    if step == 1:
+        return readings
+    n = len(readings)
+    kept = np.arange(0, n, step)
+    grid = np.arange(n)
+    return np.stack([np.interp(grid, kept, readings[kept, k]) for k in range(readings.shape[1])], axis=1)
