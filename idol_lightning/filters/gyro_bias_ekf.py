@@ -270,7 +270,7 @@ class DifferentiableGyroBiasEKF(nn.Module):
         """:meth:`states` with torch operations (differentiable, any device)."""
         B, N = gyr.shape[:2]
         like = {"dtype": gyr.dtype, "device": gyr.device}
-        eye3, eye6 = torch.eye(3, **like), torch.eye(6, **like)
+        eye3 = torch.eye(3, **like)
         use = torch.ones(B, N, dtype=torch.bool, device=gyr.device) if update_mask is None else update_mask.bool()
         first = torch.where(use[:, :1], meas_q[:, 0], torch.tensor([1.0, 0.0, 0.0, 0.0], **like))
         x, b = normalize(first), torch.zeros(B, 3, **like)
