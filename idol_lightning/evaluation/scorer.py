@@ -196,6 +196,19 @@ def score(trajectories: Sequence[Trajectory], pred_dir: Path, align: str = "none
     }
 
 
+def _predicted_orientation(traj: Trajectory, pred_dir: Path) -> tuple[np.ndarray, np.ndarray]:
+    """``traj``'s predicted ``q (N, 4)`` from ``pred_dir``, resampled onto ``traj.t``, and the mask of
+    the steps inside the prediction's time span; raises naming the file when it is missing or has
+    no orientation."""
+    path = prediction_path(pred_dir, traj.meta.name)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no prediction for {traj.meta.name}")
+    pred, inside = resample_prediction(read_prediction(path), traj.t)
+    if pred.q is None:
+        raise ValueError(f"{path}: no orientation columns")
+    return pred.q, inside
+
+
 def score_fitted_yaw(trajectories: Sequence[Trajectory], pred_dir: Optional[Path] = None,
                      group: Optional[Callable[[TrajectoryMeta], Optional[str]]] = None,
                      fit: tuple[int, int] = FIT_YAW_SAMPLES) -> dict:
@@ -217,13 +230,7 @@ def score_fitted_yaw(trajectories: Sequence[Trajectory], pred_dir: Optional[Path
                 raise ValueError(f"{traj.meta.source}: no phone orientation (q_api) to score")
             q = traj.q_api
         else:
-            path = prediction_path(Path(pred_dir), traj.meta.name)
-            if not path.is_file():
-                raise FileNotFoundError(f"{path}: no prediction for {traj.meta.name}")
-            pred, _ = resample_prediction(read_prediction(path), traj.t)
-            if pred.q is None:
-                raise ValueError(f"{path}: no orientation columns")
-            q = pred.q
+            q, _ = _predicted_orientation(traj, Path(pred_dir))
         if traj.q_gt is None:
             raise ValueError(f"{traj.meta.source}: no ground-truth orientation to score against")
         try:
@@ -248,13 +255,8 @@ def grouped_rmse(trajectories: Sequence[Trajectory], pred_dir: Path, align: str 
     ``align`` as :func:`score` aligns it (:func:`aligned_errors`)."""
     errors: dict[str, list[np.ndarray]] = {ALL: []}
     for traj in trajectories:
-        path = prediction_path(Path(pred_dir), traj.meta.name)
-        if not path.is_file():
-            raise FileNotFoundError(f"{path}: no prediction for {traj.meta.name}")
-        pred, inside = resample_prediction(read_prediction(path), traj.t)
-        if pred.q is None:
-            raise ValueError(f"{path}: no orientation columns")
-        e = aligned_errors(traj, pred.q, align)[inside]
+        q, inside = _predicted_orientation(traj, Path(pred_dir))
+        e = aligned_errors(traj, q, align)[inside]
         errors[ALL].append(e)
         key = None if group is None else group(traj.meta)
         if key is not None:
