@@ -36,6 +36,7 @@ from idol_lightning.calibration.magnetometer import MagCalibration
 from idol_lightning.calibration.per_recording import RecordingCalibrator
 from idol_lightning.data.features import orientation_inputs, world_frame_inputs
 from idol_lightning.data.trajectory import Trajectory
+from idol_lightning.data.validation import DataError
 from idol_lightning.filters.orientation_ekf import OrientationEKF
 from idol_lightning.models.covariance import covariance_from_cholesky
 from idol_lightning.models.position_net import chain_windows
@@ -68,8 +69,8 @@ class OrientationPredictor:
         module = OrientationModule.load_from_checkpoint(path, map_location=map_location)
         try:
             calibrations, recording = checkpoint_calibrations(checkpoint)
-        except ValueError as err:
-            raise ValueError(f"{path}: {err}") from err
+        except DataError as err:
+            raise DataError(path, err.problem) from None
         return cls(module, calibrations, recording)
 
     def calibration_for(self, traj: Trajectory) -> MagCalibration:
@@ -347,13 +348,14 @@ class PipelinePredictor:
         if not isinstance(module, JointModule):
             raise ValueError(f"{path}: a {type(module).__name__} checkpoint, not a JointModule one "
                              f"(python train.py +experiment=idol_joint ...)")
-        state = torch.load(path, map_location=map_location, weights_only=False).get(JOINT_DATAMODULE_STATE_KEY, {})
-        calibrations = {k: MagCalibration.from_dict(v) for k, v in state.get("calibrations", {}).items()}
-        if not calibrations:
-            raise ValueError(f"{path}: checkpoint has no magnetometer calibration (was it written by train.py?)")
+        checkpoint = torch.load(path, map_location=map_location, weights_only=False)
+        try:
+            calibrations, recording = checkpoint_calibrations(checkpoint, JOINT_DATAMODULE_STATE_KEY)
+        except DataError as err:
+            raise DataError(path, err.problem) from None
         hp = module.hparams
         ekf = None if isinstance(module.ekf, OrientationEKF) else module.ekf
-        return cls(OrientationPredictor(OrientationModule(net=module.orientnet), calibrations),
+        return cls(OrientationPredictor(OrientationModule(net=module.orientnet), calibrations, recording),
                    PositionPredictor(module, window), hp.q_scale, hp.r_scale, hp.init_sigma, ekf,
                    hp.get("cov_scale", 1.0))
 

@@ -101,9 +101,8 @@ def _evaluate(cfg: DictConfig, trainer: L.Trainer, module, datamodule, ckpt_path
     references: dict[str, dict] = {}
     if isinstance(module, (OrientationModule, GyroDenoisingModule)) and not partial:
         # the model's magnetometer calibration for the filters, as in Table 1 (none without one)
-        calibrated = isinstance(module, OrientationModule) and ckpt_path and cfg.data.get("calibration") != "none"
-        checkpoints = {ORIENTNET: ckpt_path} if calibrated else None
         orientnet = ckpt_path if isinstance(module, OrientationModule) and ckpt_path else None
+        checkpoints = {ORIENTNET: orientnet} if orientnet and cfg.data.get("calibration") != "none" else None
         references, _ = run_references(datamodule.test_trajectories, output_dir, checkpoints, orientnet=orientnet,
                                        validation=datamodule.val_trajectories or ())
     label = str(cfg.model.get("_target_", cfg.task_name)).rsplit(".", 1)[-1]

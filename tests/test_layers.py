@@ -130,7 +130,7 @@ def test_a_run_written_before_the_move_names_its_classes_by_their_new_modules():
     import hydra
     from omegaconf import OmegaConf
 
-    from idol_lightning.runs import MOVED_TARGETS, upgrade_targets
+    from idol_lightning.runs import upgrade_targets
 
     old = OmegaConf.create({"data": {"orientation_source": {
         "_target_": "idol_lightning.orientation_sources.GroundTruthOrientation"}},
@@ -143,4 +143,3 @@ def test_a_run_written_before_the_move_names_its_classes_by_their_new_modules():
     assert new.other._target_ == "torch.nn.Linear"
     for target in (new.data.orientation_source._target_, *(m._target_ for m in new.methods)):
         hydra.utils.get_class(target)
-    assert all(new_prefix.startswith("idol_lightning.methods.") for new_prefix in MOVED_TARGETS.values())

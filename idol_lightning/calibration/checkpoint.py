@@ -15,23 +15,25 @@ import torch
 from idol_lightning.calibration.magnetometer import MagCalibration
 from idol_lightning.calibration.per_recording import RecordingCalibrator
 from idol_lightning.data.trajectory import Trajectory
+from idol_lightning.data.validation import DataError
 
 DATAMODULE_STATE_KEY = "OrientationDataModule"
 
 
-def checkpoint_calibrations(checkpoint: Mapping[str, Any] | str | Path
+def checkpoint_calibrations(checkpoint: Mapping[str, Any] | str | Path, key: str = DATAMODULE_STATE_KEY
                             ) -> tuple[dict[str, MagCalibration], Optional[RecordingCalibrator]]:
     """``(calibrations per building, recording calibrator or None)`` of a checkpoint (a path or its
-    loaded dict); raises ``ValueError`` naming the file when it holds neither."""
+    loaded dict), from its data module's state under ``key`` (a joint checkpoint's is
+    ``"JointDataModule"``); raises ``DataError`` (a ``ValueError``) naming the file when it holds neither."""
     where = "checkpoint" if isinstance(checkpoint, Mapping) else str(checkpoint)
     if not isinstance(checkpoint, Mapping):
         checkpoint = torch.load(checkpoint, map_location="cpu", weights_only=False)
-    state = checkpoint.get(DATAMODULE_STATE_KEY, {})
+    state = checkpoint.get(key, {})
     if "recording" in state:  # trained with data.calibration=recording
         return {}, RecordingCalibrator.from_dict(state["recording"])
     calibrations = state.get("calibrations", {})
     if not calibrations:
-        raise ValueError(f"{where}: checkpoint has no magnetometer calibration (was it written by train.py?)")
+        raise DataError(where, "checkpoint has no magnetometer calibration (was it written by train.py?)")
     return {k: MagCalibration.from_dict(v) for k, v in calibrations.items()}, None
 
 

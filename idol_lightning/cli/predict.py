@@ -54,8 +54,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "model's)")
     parser.add_argument("--q-scale", type=float, default=0.005, help="EKF process noise, rad² per step, for "
                         "pipelines built from separate checkpoints (default 0.005, the paper's)")
-    parser.add_argument("--long-gap", choices=["error", "split"], help="gaps too long to repair: fail (default) "
-                        "or cut the recording there")
+    parser.add_argument("--long-gap", choices=["error", "split"], help="gaps too long to repair: fail, or cut the "
+                        "recording there (default: the run's reader setting; split for data=idol runs)")
     parser.add_argument("--align", choices=["none", "start", "start_yaw", "heading"], default="none",
                         help="alignment when scoring recordings with ground truth (as idol-eval score)")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")

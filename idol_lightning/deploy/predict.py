@@ -27,6 +27,7 @@ from idol_lightning.calibration.magnetometer import MagCalibration
 from idol_lightning.calibration.per_recording import RecordingCalibrator
 from idol_lightning.config_schema import ConfigError
 from idol_lightning.data import idol_layout as L
+from idol_lightning.calibration.checkpoint import calibration_for
 from idol_lightning.data import importers
 from idol_lightning.data.idol_reader import IdolReaderConfig, discover, read_idol_file, read_metadata, trajectory_meta
 from idol_lightning.data.trajectory import Trajectory
@@ -233,20 +234,18 @@ def choose_calibration(model: Model, traj: Trajectory, how: str) -> MagCalibrati
             raise ConfigError(f"--calibration {how}: the model has {sorted(model.calibrations)} "
                               f"(or use checkpoint | recording)")
         return model.calibrations[how]
-    if model.recording_calibrator is not None:
-        return model.recording_calibrator(traj)
     key = f"{traj.meta.dataset}/building{traj.meta.building}"
-    if key in model.calibrations:
-        return model.calibrations[key]
-    if len(model.calibrations) == 1:
-        only = next(iter(model.calibrations))
-        if traj.meta.building is None:
-            log.warning("%s: calibrated with the model's %s magnetometer calibration, fitted on the phone it was "
-                        "trained with; --calibration recording fits this phone's own", traj.meta.source, only)
-        return model.calibrations[only]
-    raise DataError(traj.meta.source, f"no magnetometer calibration for {key}; the model has "
-                                      f"{sorted(model.calibrations)}: choose one (--calibration KEY) or fit this "
-                                      f"recording's own (--calibration recording)")
+    if model.recording_calibrator is None and key not in model.calibrations and len(model.calibrations) == 1 \
+            and traj.meta.building is None:
+        log.warning("%s: calibrated with the model's %s magnetometer calibration, fitted on the phone it was "
+                    "trained with; --calibration recording fits this phone's own", traj.meta.source,
+                    next(iter(model.calibrations)))
+    try:
+        return calibration_for(traj, model.calibrations, model.recording_calibrator)
+    except KeyError:
+        raise DataError(traj.meta.source, f"no magnetometer calibration for {key}; the model has "
+                                          f"{sorted(model.calibrations)}: choose one (--calibration KEY) or fit "
+                                          f"this recording's own (--calibration recording)") from None
 
 
 def check_recording(model: Model, traj: Trajectory) -> None:
