@@ -258,9 +258,17 @@ reproduce: install  ## every table of the paper and the ablations on PRESET, JOB
 	echo "{\"target\": \"reproduce (all, $(JOBS) jobs)\", \"seconds\": $$(( $$(date +%s) - start ))}" >> $(REPORT_DIR)/wall_times.jsonl; \
 	$(MAKE) --no-print-directory report PRESET=$(PRESET) || status=$$?; exit $$status
 
-report: install  ## REPORT.md of PRESET from the tables make reproduce wrote (outputs/report/PRESET; PRESET=mini also docs/REPORT.md)
-	$(EVAL) report --preset $(PRESET) --out $(REPORT_DIR)/REPORT.md --wall-times $(REPORT_DIR)/wall_times.jsonl
-	@if [ "$(PRESET)" = mini ]; then rm -rf docs/report_figures && cp -r $(REPORT_DIR)/REPORT.md $(REPORT_DIR)/report_figures docs/ && echo "copied to docs/REPORT.md"; fi
+# The report's name: REPORT_paper.md for paper, REPORT.md otherwise; mini's and paper's are copied into docs/.
+REPORT_NAME := $(if $(filter paper,$(PRESET)),REPORT_paper,REPORT)
+REPORT_FIGURES := $(shell echo $(REPORT_NAME) | tr A-Z a-z)_figures
+# Every training cell of make reproduce, listed in the report with its status, epochs and training time.
+REPRODUCE_CELLS = $(sort $(patsubst cell/%,%,$(foreach t,$(REPRODUCED),$(CELLS_$(t)))))
+report: install  ## REPORT.md of PRESET from the tables make reproduce wrote, with every cell's status and training time (outputs/report/PRESET; mini and paper also docs/REPORT.md, docs/REPORT_paper.md)
+	@status=0; $(EVAL) report --preset $(PRESET) --out $(REPORT_DIR)/$(REPORT_NAME).md --wall-times $(REPORT_DIR)/wall_times.jsonl \
+	  --cells $(REPRODUCE_CELLS) || status=$$?; \
+	if [ $$status -le 1 ] && { [ "$(PRESET)" = mini ] || [ "$(PRESET)" = paper ]; }; then rm -rf docs/$(REPORT_FIGURES) \
+	  && cp $(REPORT_DIR)/$(REPORT_NAME).md docs/ && { [ ! -d $(REPORT_DIR)/$(REPORT_FIGURES) ] || cp -r $(REPORT_DIR)/$(REPORT_FIGURES) docs/; } \
+	  && echo "copied to docs/$(REPORT_NAME).md (an incomplete report too: it names what is missing)"; fi; exit $$status
 
 bench: install  ## speed benchmarks against docs/benchmarks.md (simulates PRESET in a temp dir, prints a table; ARGS="--only training": the training throughput alone)
 	$(MALLOC_ENV) $(PY) benchmarks/bench.py --preset $(PRESET) $(ARGS)

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import logging
 from pathlib import Path
-from typing import Any, Callable, Optional, Sequence
+from typing import Any, Optional, Sequence
 
 import hydra
 import lightning as L
@@ -139,18 +139,18 @@ def _run_config_callback(cfg: DictConfig) -> RunConfigInCheckpoint:
     return RunConfigInCheckpoint(restorable_groups(OmegaConf.to_container(cfg, resolve=True)))
 
 
-def train(cfg: DictConfig, on_fit_start: Optional[Callable[[], None]] = None) -> dict[str, Any]:
+def train(cfg: DictConfig, callbacks: Sequence[L.Callback] = ()) -> dict[str, Any]:
     """Fit the configured task; test the best checkpoint; return the headline metrics.
 
     The config is checked first (:func:`validate_config`): unknown keys and wrong types fail here;
     then the data are read and split, so an empty split stops the run before any training.
-    ``on_fit_start`` is called once that is done, just before fitting (train.py marks its run
-    folder running there: :mod:`idol_lightning.cli.train`).
+    ``callbacks`` join the configured ones (train.py's :class:`~idol_lightning.callbacks.run_status.RunStatus`
+    marks its run folder running from the start of fitting: :mod:`idol_lightning.cli.train`).
     """
     validate_config(cfg)
     L.seed_everything(cfg.seed, workers=True)
     output_dir = Path(cfg.paths.output_dir)
-    datamodule, module, trainer = _build(cfg, [_run_config_callback(cfg)])
+    datamodule, module, trainer = _build(cfg, [_run_config_callback(cfg), *callbacks])
     try:
         if trainer.is_global_zero:  # DDP workers re-run this script: one process simulates and writes metadata
             datamodule.prepare_data()
@@ -160,8 +160,6 @@ def train(cfg: DictConfig, on_fit_start: Optional[Callable[[], None]] = None) ->
         ckpt_path = resumed_ckpt_path(cfg, output_dir)
         metrics: dict[str, Any] = {}
         if cfg.get("train", True):
-            if on_fit_start is not None:
-                on_fit_start()
             trainer.fit(module, datamodule=datamodule, ckpt_path=ckpt_path)
             metrics.update({k: float(v) for k, v in trainer.callback_metrics.items()})
         if cfg.get("test", True):

@@ -4,8 +4,8 @@ column, pick their checkpoint and rebuild their test trajectories; load a method
 Used by Table 1 (``idol-eval table1``), the position tables and the learned orientation source of
 the position methods. A run folder is what ``train.py`` writes: ``config.yaml`` (resolved) with
 ``run_metadata.json`` beside it, checkpoints in ``checkpoints/``, and ``status.json``
-(:func:`write_status`): ``running`` from the start of fitting (:mod:`idol_lightning.pipeline`),
-``completed`` with the best checkpoint's path or ``failed`` at the end (:mod:`idol_lightning.cli.train`).
+(:func:`write_status`): ``running`` from the start of fitting, with the epochs done and the training
+time so far (:mod:`idol_lightning.callbacks.run_status`), ``completed`` with the best checkpoint's path or ``failed`` at the end (:mod:`idol_lightning.cli.train`).
 """
 from __future__ import annotations
 
@@ -55,6 +55,17 @@ def read_status(job_dir: Path) -> Optional[dict[str, Any]]:
     except (OSError, ValueError):
         return None
     return status if isinstance(status, dict) else None
+
+
+def carried_training_s(job_dir: Path) -> float:
+    """Training seconds of the earlier segments of the run in ``job_dir`` that stopped before completing
+    (``status.json`` says ``running``: killed, or ``failed``: stopped), to add to a segment that resumes
+    its checkpoint; 0 for a completed run, a folder without status, or one that never recorded any."""
+    status = read_status(job_dir) or {}
+    if status.get("status") not in (RUNNING, FAILED):
+        return 0.0
+    value = status.get("training_s", status.get("wall_s"))
+    return float(value) if isinstance(value, (int, float)) and math.isfinite(value) else 0.0
 
 
 @dataclass(frozen=True)

@@ -59,6 +59,26 @@ def test_a_failed_cell_is_shown_failed_and_its_findings_not_measured(tmp_path):
     assert "a measured reason" in text and result["incomplete"] == ["tableX"]
 
 
+def test_every_cell_is_listed_with_its_status_epochs_and_training_time(tmp_path):
+    from idol_lightning.runs import write_status
+
+    spec, folder = _table(tmp_path, ["pdr,27.0,20.0", "ronin,9.0,6.0", "idol,5.0,3.0"])
+    write_status(tmp_path / "cells/done", "completed", training_s=5400.0, wall_s=5500.0)
+    write_status(tmp_path / "cells/training", "running", epoch=7, max_epochs=20, training_s=1800.0)
+    write_status(tmp_path / "cells/stopped", "failed", error="stopped by SIGTERM", wall_s=600.0)
+    config = {"tables": [{"name": "tableX", "spec": str(spec), "dir": str(folder)}]}
+    cells = ["cells/done", "cells/training", "cells/stopped", "cells/absent"]
+    text = write_report(config, "paper", tmp_path / "report" / "REPORT_paper.md", root=tmp_path,
+                        cells=[Path(c) for c in cells])["path"].read_text()
+    assert "1 of 4 cells completed; training time so far 2.17 h" in text  # (5400 + 1800 + 600) s
+    rows = {line.split(" | ")[0].strip("| `"): line.split(" | ")[1:4] for line in text.splitlines()
+            if line.startswith("| `cells/")}
+    assert rows["cells/done"] == ["completed", "–", "90.0"]
+    assert rows["cells/training"] == ["running", "7 / 20", "30.0"]
+    assert rows["cells/stopped"] == ["failed", "–", "10.0"] and "stopped by SIGTERM" in text
+    assert rows["cells/absent"] == ["not started", "–", "–"]
+
+
 def test_report_command_exits_1_on_a_missing_table_and_2_on_a_bad_config(tmp_path):
     spec, folder = _table(tmp_path, ["pdr,27.0,20.0", "ronin,9.0,6.0", "idol,5.0,3.0"])
     config = tmp_path / "report.yaml"

@@ -1,5 +1,6 @@
 """A run killed mid-epoch (SIGKILL, then SIGTERM) resumes from last.ckpt with ckpt_path=last and ends
-with exactly the weights of an uninterrupted run of the same seed."""
+with exactly the weights of an uninterrupted run of the same seed; its status.json says where it
+stopped and adds up the training time of its segments."""
 from __future__ import annotations
 
 import os
@@ -14,6 +15,7 @@ import numpy as np
 import pytest
 import torch
 
+from idol_lightning.runs import carried_training_s, read_status
 from idol_lightning.utils.resumable_sampler import DeterministicResume, ResumableRandomSampler
 
 REPO = Path(__file__).resolve().parents[1]
@@ -88,6 +90,8 @@ def test_killed_run_resumes_to_identical_weights(tiny_root, tmp_path):
     assert _wait(run, log1) == -signal.SIGKILL
     last = run_dir / "checkpoints" / "last.ckpt"
     assert _checkpoint(last)["global_step"] == 2
+    status = read_status(run_dir)  # killed without notice: still "running", in its first epoch
+    assert (status["status"], status["epoch"], status["max_epochs"]) == ("running", 0, 2)
     assert not list(last.parent.glob("*.tmp")), "a completed checkpoint write left a temporary file"
 
     # 2. Resume, then SIGTERM at step 9 (epoch 1, batch 1): Lightning ends the batch, last.ckpt is written.
@@ -100,12 +104,21 @@ def test_killed_run_resumes_to_identical_weights(tiny_root, tmp_path):
     assert state["global_step"] == 9
     assert state["callbacks"]["DeterministicResume"] == {"seed": 42, "epoch": 1, "batches_done": 2}
     assert "ckpt_path=last" in log2.read_text()  # the log says how to continue
+    stopped = read_status(run_dir)
+    assert stopped["status"] == "failed" and stopped["error"] == "stopped by SIGTERM"
+    assert 0 < stopped["training_s"] <= stopped["wall_s"] + carried_training_s(run_dir) + 1
 
     # 3. Resume to the end.
     log3 = tmp_path / "run3.log"
     assert _wait(_start([*common, f"hydra.run.dir={run_dir}", "ckpt_path=last"], tmp_path, log3), log3) == 0, \
         log3.read_text()[-3000:]
     assert _wait(reference, tmp_path / "reference.log") == 0, (tmp_path / "reference.log").read_text()[-3000:]
+
+    # the completed cell's training time adds the stopped segments' to its own
+    finished, reference_status = read_status(run_dir), read_status(ref_dir)
+    assert finished["status"] == reference_status["status"] == "completed"
+    assert finished["training_s"] > stopped["training_s"]
+    assert 0 < reference_status["training_s"] <= reference_status["wall_s"]
 
     resumed, uninterrupted = _checkpoint(last), _checkpoint(ref_dir / "checkpoints" / "last.ckpt")
     assert resumed["global_step"] == uninterrupted["global_step"] == 14
@@ -176,3 +189,15 @@ def test_callback_gives_a_shuffled_loader_the_seeded_order():
     order = ResumableRandomSampler(40, seed=5)
     assert module.seen == order.permutation(0).tolist() + order.permutation(1).tolist()
     assert "train_dataloader" not in vars(module)  # the hook is removed after fit
+
+
+def test_carried_training_time_counts_only_runs_that_stopped(tmp_path):
+    from idol_lightning.runs import write_status
+
+    assert carried_training_s(tmp_path) == 0.0  # no status.json
+    write_status(tmp_path, "running", epoch=3, training_s=120.5)  # killed without notice
+    assert carried_training_s(tmp_path) == 120.5
+    write_status(tmp_path, "failed", error="stopped by SIGTERM", wall_s=80.0)  # written before training_s existed
+    assert carried_training_s(tmp_path) == 80.0
+    write_status(tmp_path, "completed", training_s=500.0)  # FORCE=1 trains a completed cell afresh
+    assert carried_training_s(tmp_path) == 0.0

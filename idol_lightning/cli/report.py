@@ -1,7 +1,7 @@
 """``idol-eval report``: REPORT.md from the tables of a reproduction (``make report``).
 
     idol-eval report [--preset mini] [--config conf/report.yaml] [--out outputs/report/mini/REPORT.md]
-        [--wall-times FILE]
+        [--wall-times FILE] [--cells FOLDER ...]
     python -m idol_lightning.cli.report ...   (the same, without the idol-eval entry point)
 
 Exit status 0 when every table was made with every cell measured; 1 when a table is missing or has
@@ -28,6 +28,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="REPORT.md path (default outputs/report/PRESET/REPORT.md)")
     parser.add_argument("--wall-times", type=Path, default=None,
                         help="the wall_times.jsonl make reproduce appends to ({target, seconds} per line)")
+    parser.add_argument("--cells", nargs="*", type=Path, default=[],
+                        help="the training cells' run folders (relative to the project root), listed with their "
+                             "status, epochs and training time (make report passes every cell of make reproduce)")
     return parser
 
 
@@ -57,7 +60,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise FileNotFoundError(f"{args.config}: report config not found")
         config = OmegaConf.to_container(OmegaConf.load(args.config), resolve=True)
         wall = read_wall_times(args.wall_times) if args.wall_times and args.wall_times.is_file() else None
-        result = write_report(config, args.preset, out, wall_times=wall)
+        result = write_report(config, args.preset, out, wall_times=wall, cells=args.cells)
     except (FileNotFoundError, ValueError, KeyError) as err:
         print(f"idol-eval report: {err}", file=sys.stderr)
         return 2

@@ -9,9 +9,11 @@ Multiruns (``-m``, sweeps): a trial that raises is recorded as failed in its job
 minimising, -inf when maximising) so that the sweep goes on.
 
 Every run writes ``status.json`` in its folder (:func:`idol_lightning.runs.write_status`):
-``"running"`` while it fits (so that no table evaluates its checkpoints meanwhile), then
-``"completed"`` with its overrides, objective, best checkpoint (``checkpoint``) and wall time
-``wall_s`` (s), or ``"failed"`` (a single run that stopped on an error or SIGTERM after fitting
+``"running"`` while it fits (so that no table evaluates its checkpoints meanwhile; the epochs done and
+the training time so far, :class:`~idol_lightning.callbacks.run_status.RunStatus`), then
+``"completed"`` with its overrides, objective, best checkpoint (``checkpoint``), wall time of this
+process ``wall_s`` (s) and ``training_s`` (s, the fit's time summed over every segment of a run that
+was stopped and resumed), or ``"failed"`` (a single run that stopped on an error or SIGTERM after fitting
 began, a trial that raised); ``make reproduce`` skips the runs that say completed.
 With ``resume=true`` the run itself does so (a launcher's job per cell, docs/experiments.md) and
 otherwise resumes its folder's ``last.ckpt`` when there is one.
@@ -20,13 +22,12 @@ from __future__ import annotations
 
 import logging
 import math
-import os
 import signal
 import sys
 import time
 import traceback
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
@@ -36,6 +37,9 @@ from omegaconf import DictConfig, ListConfig
 from idol_lightning.cli import CONFIG_DIR
 from idol_lightning.cli.console import find_user_error, print_run_summary, report_error
 from idol_lightning.runs import COMPLETED, FAILED, RUNNING, read_status, write_status
+
+if TYPE_CHECKING:
+    from idol_lightning.callbacks.run_status import RunStatus
 
 log = logging.getLogger(__name__)
 
@@ -60,17 +64,19 @@ def completed_status(job_dir: Path) -> dict[str, Any] | None:
     return status if status is not None and status.get("status") == COMPLETED else None
 
 
-def _mark_failed(job_dir: Path, error: str, overrides: list[str], started: float) -> None:
-    """``status.json`` from ``running`` to ``failed`` (a single run stopped after fitting began);
-    a run stopped before it (a config error) leaves none."""
+def _mark_failed(job_dir: Path, error: str, overrides: list[str], started: float, status: RunStatus) -> None:
+    """``status.json`` from ``running`` to ``failed`` (a single run stopped after fitting began), keeping
+    its training time for a resumed segment to add to; a run stopped before it (a config error) leaves none."""
     if (read_status(job_dir) or {}).get("status") == RUNNING:
-        write_status(job_dir, FAILED, error=error, overrides=overrides, wall_s=round(time.monotonic() - started, 1))
+        write_status(job_dir, FAILED, error=error, overrides=overrides, wall_s=round(time.monotonic() - started, 1),
+                     training_s=status.training_s)
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name="train")
 def main(cfg: DictConfig) -> float | None:
     from lightning.pytorch.utilities.exceptions import SIGTERMException
 
+    from idol_lightning.callbacks.run_status import RunStatus
     from idol_lightning.pipeline import train
     from idol_lightning.utils.quiet import quiet_libraries
     from idol_lightning.utils.threads import set_torch_threads
@@ -85,17 +91,18 @@ def main(cfg: DictConfig) -> float | None:
     if done is not None:
         log.info("%s: completed already (status.json); resume=true skips it", job_dir)
         return done.get("objective")
+    status = RunStatus(job_dir, overrides)
     try:
-        metrics = train(cfg, on_fit_start=lambda: write_status(job_dir, RUNNING, pid=os.getpid(), overrides=overrides))
+        metrics = train(cfg, callbacks=[status])
     except SIGTERMException:
-        _mark_failed(job_dir, "stopped by SIGTERM", overrides, started)
+        _mark_failed(job_dir, "stopped by SIGTERM", overrides, started, status)
         kept = [o for o in overrides if not o.startswith("ckpt_path=")]  # hydra.* are not task overrides
         log.warning("stopped by SIGTERM; continue with: python train.py %s ckpt_path=last hydra.run.dir=%s",
                     " ".join(kept), job_dir)
         sys.exit(128 + signal.SIGTERM)
     except Exception as err:
         if hydra_cfg.mode != RunMode.MULTIRUN:
-            _mark_failed(job_dir, f"{type(err).__name__}: {err}", overrides, started)
+            _mark_failed(job_dir, f"{type(err).__name__}: {err}", overrides, started, status)
             found = find_user_error(err)
             if found is not None:
                 sys.exit(report_error(found))
@@ -104,12 +111,12 @@ def main(cfg: DictConfig) -> float | None:
         log.error("trial %s failed (%s: %s); the sweep goes on\n%s", hydra_cfg.job.num, type(err).__name__, err, trace)
         (job_dir / "FAILED").write_text(trace)
         write_status(job_dir, FAILED, error=f"{type(err).__name__}: {err}", overrides=overrides,
-                     wall_s=round(time.monotonic() - started, 1))
+                     wall_s=round(time.monotonic() - started, 1), training_s=status.training_s)
         return _worst_objective()
     print_run_summary("training finished", metrics)
     objective = _objective(cfg, metrics)
     checkpoint = metrics.get("checkpoint")
     write_status(job_dir, COMPLETED, overrides=overrides, objective=objective,
                  checkpoint=checkpoint if isinstance(checkpoint, str) and checkpoint.endswith(".ckpt") else None,
-                 wall_s=round(time.monotonic() - started, 1))
+                 wall_s=round(time.monotonic() - started, 1), training_s=status.training_s)
     return objective

@@ -24,6 +24,7 @@ import math
 import shutil
 import subprocess
 from dataclasses import dataclass, field
+from datetime import datetime, timezone
 from importlib import metadata
 from pathlib import Path
 from typing import Any, Mapping, Optional, Sequence
@@ -31,6 +32,7 @@ from typing import Any, Mapping, Optional, Sequence
 from omegaconf import OmegaConf
 
 from idol_lightning.paths import PROJECT_ROOT
+from idol_lightning.runs import COMPLETED, STATUS_FILE, read_status
 
 PACKAGES = ("torch", "lightning", "hydra-core", "omegaconf", "wandb", "torchmetrics", "numpy", "scipy", "vqf", "ahrs")
 REPRODUCED, NOT_REPRODUCED, NOT_MEASURED = "reproduced", "not reproduced", "not measured"
@@ -203,6 +205,45 @@ def run_provenance(folders: Sequence[Path]) -> list[dict[str, Any]]:
     return runs
 
 
+def cell_progress(folders: Sequence[Path]) -> list[dict[str, Any]]:
+    """Every training cell of the reproduction as its ``status.json`` says (:mod:`idol_lightning.runs`):
+    ``{"folder", "status", "epoch", "max_epochs", "training_s", "error", "updated"}``, status ``not started``
+    where the folder has none; ``updated``: when ``status.json`` was last written (UTC), which tells a
+    ``running`` cell that is training (written every epoch) from one that was stopped without notice. ``training_s`` is the fit's time summed over the segments of a cell
+    that was stopped and resumed (``wall_s`` for runs written before it was recorded)."""
+    cells = []
+    for folder in folders:
+        status = read_status(Path(folder)) or {}
+        seconds = status.get("training_s", status.get("wall_s"))
+        path = Path(folder) / STATUS_FILE
+        updated = (datetime.fromtimestamp(path.stat().st_mtime, timezone.utc).strftime("%Y-%m-%d %H:%M")
+                   if status and path.is_file() else None)
+        cells.append({"folder": Path(folder), "status": status.get("status", "not started"),
+                      "epoch": status.get("epoch"), "max_epochs": status.get("max_epochs"),
+                      "training_s": float(seconds) if isinstance(seconds, (int, float)) else None,
+                      "error": status.get("error"), "updated": updated})
+    return cells
+
+
+def cells_markdown(cells: Sequence[Mapping[str, Any]], root: Path) -> list[str]:
+    """The cost table of the cells: status, epochs, training time, the error of a failed one, and totals."""
+    done = [c for c in cells if c["status"] == COMPLETED]
+    total = sum(c["training_s"] or 0.0 for c in cells)
+    lines = ["## Training cells", "",
+             f"{len(done)} of {len(cells)} cells completed; training time so far {total / 3600:.2f} h "
+             "(one torch thread per cell; the sum over cells, whatever ran side by side).", "",
+             "| cell | status | epochs | training time (min) | status written (UTC) | note |",
+             "|---|---|---:|---:|---|---|"]
+    for c in cells:
+        folder = Path(c["folder"])
+        shown = folder.relative_to(root) if folder.is_relative_to(root) else folder
+        epochs = "–" if c["epoch"] is None else f"{c['epoch']}" + (f" / {c['max_epochs']}" if c["max_epochs"] else "")
+        minutes = "–" if c["training_s"] is None else f"{c['training_s'] / 60:.1f}"
+        note = str(c["error"] or "").replace("|", "/").replace("\n", " ")[:160]
+        lines.append(f"| `{shown}` | {c['status']} | {epochs} | {minutes} | {c['updated'] or '–'} | {note} |")
+    return lines + [""]
+
+
 def package_versions() -> dict[str, str]:
     out = {}
     for name in PACKAGES:
@@ -225,15 +266,16 @@ def git_commit(root: Path = PROJECT_ROOT) -> str:
 
 
 def write_report(config: Mapping[str, Any], preset: str, out: Path, root: Path = PROJECT_ROOT,
-                 wall_times: Optional[Mapping[str, str]] = None) -> dict[str, Any]:
-    """Write ``out`` (REPORT.md) and its figures (``<out folder>/report_figures/``) from ``config``
-    (``conf/report.yaml``) for ``preset``; paths in the config are relative to ``root``.
+                 wall_times: Optional[Mapping[str, str]] = None, cells: Sequence[Path] = ()) -> dict[str, Any]:
+    """Write ``out`` (e.g. REPORT.md) and its figures (``<out folder>/<out stem, lower case>_figures/``) from
+    ``config`` (``conf/report.yaml``) for ``preset``; paths in the config and ``cells`` (the training
+    cells' folders, listed with their status and training time) are relative to ``root``.
 
     Returns ``{"path", "tables": {name: TableResult}, "verdicts": [(id, verdict, evidence)],
     "incomplete": [names of tables not made, with failed cells or missing rows]}``.
     """
     out = Path(out)
-    figures_dir = out.parent / "report_figures"
+    figures_dir = out.parent / f"{out.stem.lower()}_figures"
     if figures_dir.exists():
         shutil.rmtree(figures_dir)
     tables: dict[str, TableResult] = {}
@@ -263,6 +305,8 @@ def write_report(config: Mapping[str, Any], preset: str, out: Path, root: Path =
                 shutil.copy2(png, target)
                 lines.append(f"![{table.name} {png.stem}]({target.relative_to(out.parent).as_posix()})")
             lines += [""] if pngs else []
+    if cells:
+        lines += cells_markdown(cell_progress([root / c for c in cells]), root)
     if wall_times:
         lines += ["## Wall time per target", "", "| target | wall time |", "|---|---:|"]
         lines += [f"| {k} | {v} |" for k, v in wall_times.items()] + [""]
