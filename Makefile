@@ -17,7 +17,7 @@ THREADS ?= 1
 # docs/benchmarks.md, "Training throughput").
 MALLOC_ENV := MALLOC_MMAP_MAX_=0 MALLOC_TRIM_THRESHOLD_=17179869184
 
-.PHONY: install train test test-all data validate realism sweep bench table1-runs table1 table1-cross-device ablation-magnetometer ablation-tbptt ablation-ensemble broad broad-finetune broad-augmented nexus5 tyrex-root position position-inputs table2 table3 table4 ablation-curriculum reproduce reproduce-tables report clean help
+.PHONY: install train test test-all data validate realism sweep bench table1-runs table1 table1-cross-device ablation-magnetometer ablation-tbptt ablation-ensemble broad broad-finetune broad-augmented nexus5 nexus5-position tyrex-root position position-inputs table2 table3 table4 ablation-curriculum reproduce reproduce-tables report clean help
 
 help:  ## list the targets
 	@grep -E '^[a-z0-9_-]+:.*##' $(MAKEFILE_LIST) | sed 's/:.*##/\t/'
@@ -187,6 +187,20 @@ tyrex-root:  # the recordings are there, or make stops before training
 
 nexus5: cell/$(NEXUS5)/orientnet_scratch  ## the real-phone table on the Tyrex LG Nexus 5 recordings ($$TYREX_ROOT): OrientNet trained from scratch on train/ (where it has not completed), then the phone's rotation vector, VQF, Madgwick, Mahony, MUSE, OrientNet and its EKF on known/ and unknown/, NoDist and Dist, in the project's RMSE and the data's README convention (outputs/nexus5/table)
 	$(TABLES_CLI) --spec conf/tables/nexus5.yaml --orientnet-runs $(NEXUS5)/orientnet_scratch --out $(NEXUS5)/table
+
+# Position on the same recordings (conf/tables/nexus5_position.yaml): RoNIN-ResNet, TLIO and IDOL's position net
+# trained on train/ with the ground-truth orientation at the mini budget (train/ is about as long as mini's
+# building 1), each tested with the rotation vector, the learned orientation (the run above) and the ground truth.
+NEXUS5_POS := $(NEXUS5)/position
+NEXUS5_DATA := data=idol data.root=$(abspath $(TYREX_ROOT)) data.reader.extrinsic=identity building=b1 subjects=all
+$(eval $(call cell_rule_at,$(NEXUS5_POS)/tlio/b1,+experiment=tlio_position $(NEXUS5_DATA)))
+$(eval $(call cell_rule_at,$(NEXUS5_POS)/ronin_resnet/b1,+experiment=ronin_resnet $(NEXUS5_DATA) $(POS_ARGS_mini_ronin_resnet)))
+$(eval $(call cell_rule_at,$(NEXUS5_POS)/idol/b1,+experiment=idol_position $(NEXUS5_DATA) $(POS_ARGS_mini_idol)))
+NEXUS5_POS_CELLS := $(foreach m,tlio ronin_resnet idol,cell/$(NEXUS5_POS)/$(m)/b1)
+$(NEXUS5_POS_CELLS): tyrex-root
+
+nexus5-position: cell/$(NEXUS5)/orientnet_scratch $(NEXUS5_POS_CELLS)  ## the real-phone position table on the Tyrex Nexus 5 recordings: PDR, RoNIN-ResNet, TLIO and IDOL with the rotation vector, learned and ground-truth orientation, known/ and unknown/, by carrying mode (outputs/nexus5/position/table)
+	$(TABLES_CLI) --spec conf/tables/nexus5_position.yaml --position-runs $(NEXUS5_POS) --orientation-runs $(NEXUS5)/orientnet_scratch --out $(NEXUS5_POS)/table
 
 ifneq ($(filter position,$(MAKECMDGOALS)),)
 ifeq ($(EXPERIMENT_$(MODEL)),)

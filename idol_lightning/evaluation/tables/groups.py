@@ -1,18 +1,20 @@
-"""An orientation table's per-column groups and fitted-yaw score (spec keys ``groups``, ``fitted_yaw``).
+"""A table's per-column groups (spec key ``groups``) and an orientation table's fitted-yaw score (``fitted_yaw``).
 
 - ``groups: {NAME: PATTERN, ...}``: a trajectory is in the first group whose regular expression
   (``re.search``) matches its recording's name (the metadata ``source``, ``TrajectoryMeta.recording``;
   the file's path where there is none), e.g. ``{NoDist: _NoDist_, Dist: _Dist_}`` for the Tyrex
   recordings' magnetic conditions. Each column then gets, beside its RMSE over all steps, the RMSE
   over the steps of each group (pooled as the column's own: ``sqrt(Σ err² / steps)``, each method
-  aligned as in the column).
+  aligned as in the column). A position table (:func:`position_group_cells`) rescores each group's
+  trajectories with every metric of the spec (ATE, T-RTE, D-RTE pooled over the group's steps, as
+  the column pools over all of its own), e.g. the Tyrex trials' carrying modes.
 - ``fitted_yaw: true``: each column also gets the orientation scored in the Tyrex benchmark
   README's convention (:func:`~idol_lightning.evaluation.scorer.score_fitted_yaw`: one yaw per
   file fitted on samples 500–1000, the angle RMSE over the whole file), the mean over files of all
   of them, of each group and (``pooled``) weighted by the files' samples, in rad.
 
 Row keys (the CSV's columns): ``<column>/<group>``, ``<column>/fitted_yaw``,
-``<column>/fitted_yaw_pooled``, ``<column>/<group>/fitted_yaw``.
+``<column>/fitted_yaw_pooled``, ``<column>/<group>/fitted_yaw``; position tables ``<column>/<group>/<metric>``.
 """
 from __future__ import annotations
 
@@ -22,7 +24,7 @@ from pathlib import Path
 from typing import Any, Callable, Mapping, Optional, Sequence
 
 from idol_lightning.data.trajectory import Trajectory, TrajectoryMeta
-from idol_lightning.evaluation.scorer import ALL, score_fitted_yaw
+from idol_lightning.evaluation.scorer import ALL, score, score_fitted_yaw
 from idol_lightning.evaluation.tables.render import Column
 
 FITTED_YAW = "fitted_yaw"
@@ -65,11 +67,7 @@ def column_cells(label: str, results: Mapping[str, Mapping[str, Any]], trajector
     cells: dict[str, dict[str, float]] = {m: {} for m in results}
     notes: list[str] = []
     if group is not None:
-        members = [group(t.meta) for t in trajectories]
-        counts = ", ".join(f"{name} {members.count(name)}" for name in groups)
-        notes.append(f"{label}: groups by recording name ({', '.join(f'{n}: {p!r}' for n, p in groups.items())}): "
-                     f"{counts} of {len(trajectories)} files" + (f", {members.count(None)} in none" if None in members
-                                                                   else "") + ".")
+        notes.append(_group_note(label, groups, [group(t.meta) for t in trajectories]))
         for method, result in results.items():
             cells[method].update({f"{label}/{g}": v for g, v in group_rmse(result, trajectories, group, list(groups)).items()})
     if spec.get(FITTED_YAW):
@@ -85,6 +83,35 @@ def column_cells(label: str, results: Mapping[str, Mapping[str, Any]], trajector
             for g in groups:
                 cells[method][f"{label}/{g}/{FITTED_YAW}"] = by_group.get(g, {}).get("mean", math.nan)
     return cells, notes
+
+
+def _group_note(label: str, groups: Mapping[str, str], members: Sequence[Optional[str]]) -> str:
+    counts = ", ".join(f"{name} {list(members).count(name)}" for name in groups)
+    outside = list(members).count(None)
+    return (f"{label}: groups by recording name ({', '.join(f'{n}: {p!r}' for n, p in groups.items())}): "
+            f"{counts} of {len(members)} files" + (f", {outside} in none" if outside else "") + ".")
+
+
+def position_group_cells(label: str, results: Mapping[str, Mapping[str, Any]], trajectories: Sequence[Trajectory],
+                         spec: Mapping[str, Any]) -> tuple[dict[str, dict[str, float]], list[str]]:
+    """A position table's group cells of column ``label``: for every method of ``results`` (method →
+    the scorer's result on ``trajectories``, its ``settings`` the predictions' folder and alignment)
+    and every group of the spec, each of the spec's metrics over the group's trajectories alone,
+    scored as the column was (NaN for a group without trajectories). Returns ``({method: {row key:
+    value}}, notes)``."""
+    groups = spec["groups"]
+    group = recording_group(groups)
+    members = [group(t.meta) for t in trajectories]
+    subsets = {g: [t for t, m in zip(trajectories, members) if m == g] for g in groups}
+    cells: dict[str, dict[str, float]] = {m: {} for m in results}
+    for method, result in results.items():
+        settings = result["settings"]
+        for g, subset in subsets.items():
+            summary = score(subset, Path(settings["pred_dir"]), align=settings["align"], window_s=settings["window_s"],
+                            distance_m=settings["distance_m"])["summary"] if subset else {}
+            for metric in spec["metrics"]:
+                cells[method][f"{label}/{g}/{metric}"] = float(summary.get(metric, math.nan))
+    return cells, [_group_note(label, groups, members)]
 
 
 def extra_columns(label: str, spec: Mapping[str, Any]) -> list[Column]:

@@ -9,6 +9,7 @@ from typing import Any, Mapping, Optional, Sequence
 import numpy as np
 
 from idol_lightning.evaluation.runner import run_methods, tune_methods
+from idol_lightning.evaluation.tables.groups import position_group_cells
 from idol_lightning.evaluation.tables.render import write_position_table
 from idol_lightning.evaluation.tables.spec import DEFAULT_RUNS, at_checkpoint, cls_needs_run
 from idol_lightning.evaluation.trajectory_figures import ate_cdf_figure, position_error_figure, trajectory_figure
@@ -132,6 +133,11 @@ def position_table(spec: Mapping[str, Any], methods_cfg: Mapping[str, Any], posi
             summary = mrun.result["summary"]
             for metric in spec["metrics"]:
                 rows[name][f"{label}/{metric}"] = float(summary.get(metric, math.nan))
+        if spec.get("groups"):  # each group of trajectories rescored (:mod:`.groups`)
+            cells, group_notes = position_group_cells(label, {n: r.result for n, r in results.items()}, test, spec)
+            notes += group_notes
+            for name, values in cells.items():
+                rows[name].update(values)
         shown = figure_methods(spec.get("figure_methods"), {n: rows[n].get(f"{label}/ate", math.nan) for n in results})
         positions = {name: r.example.pos for name, r in results.items() if r.example is not None
                      and (shown is None or name in shown)}

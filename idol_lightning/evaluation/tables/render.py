@@ -92,9 +92,14 @@ def write_table(out_dir: Path, stem: str, title: str, columns: Sequence[Column],
 def write_position_table(spec: Mapping[str, Any], rows: Mapping[str, Mapping[str, float]], failed: Sequence[str],
                          notes: Sequence[str], out_dir: Path) -> dict[str, Path]:
     """``<name>.md`` (ours, with the paper's value in brackets where it has one) and ``<name>.csv``:
-    a row per method of the spec, a column per data column and metric (m, 2 decimals; CSV 4)."""
-    columns = [Column(f"{c['label']}/{m}", f"{c['label']} {METRIC_LABELS[m]}", c["label"], k, digits=2)
-               for c in spec["columns"] for k, m in enumerate(spec["metrics"])]
+    a row per method of the spec, a column per data column and metric (m, 2 decimals; CSV 4), each data
+    column followed by its groups' (spec ``groups``: :func:`~.groups.position_group_cells`)."""
+    groups = list(spec.get("groups") or {})
+    columns = [col for c in spec["columns"] for col in
+               [Column(f"{c['label']}/{m}", f"{c['label']} {METRIC_LABELS[m]}", c["label"], k, digits=2)
+                for k, m in enumerate(spec["metrics"])]
+               + [Column(f"{c['label']}/{g}/{m}", f"{c['label']} {g} {METRIC_LABELS[m]}", c["label"], k, digits=2,
+                         paper=False) for g in groups for k, m in enumerate(spec["metrics"])]]
     return write_table(out_dir, spec["name"], spec["title"], columns, {m: rows.get(m, {}) for m in spec["methods"]},
                        preamble=POSITION_PREAMBLE, failed=failed, notes=notes, paper=spec.get("paper"),
                        bullets=True, csv_value=lambda v: f"{v:.4f}")

@@ -47,6 +47,8 @@ def load_spec(path: Path) -> dict[str, Any]:
         for col in spec["columns"]:
             if not {"label", "building"} <= set(col):
                 raise ConfigError(f"{path}: every column needs a label and a building, got {col}")
+        if spec.get("groups") is not None:
+            check_groups(spec["groups"], str(path))
     elif kind == ORIENTATION_TABLE:
         runs = spec.get("runs")
         if not runs or not isinstance(runs, list) or any(k not in RUN_KINDS for k in runs):
