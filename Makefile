@@ -114,12 +114,35 @@ POS_ARGS_mini_idol := trainer.max_epochs=8 callbacks.curriculum.duration=6
 POS_ARGS_mini_idol_fixed_length := trainer.max_epochs=5
 $(foreach m,ionet ronin_lstm ronin_tcn ronin_resnet tlio,$(eval POS_ARGS_mini_$(m) := data.stride=30))
 $(foreach m,$(POSITION_MODELS) idol_fixed_length,$(foreach b,b1 b2 b3,$(eval $(call cell_rule,$(POS)/$(m)/$(b),+experiment=$(EXPERIMENT_$(m)) building=$(b) subjects=all $(POS_ARGS_$(PRESET)_$(m))))))
+# IDOL fine-tuned end to end (+experiment=idol_joint: OrientNet + the EKF + the position net on the 5-D pose), one cell
+# per building, the `idol_joint` row of Tables 2-3. It starts from the building's IDOL position run at its final epoch
+# (checkpoints/last.ckpt, the one the tables read) and Table 1's OrientNet run at its best checkpoint (the one the
+# tables' learned orientation takes; its file name is known only once that run has trained, so the override names the
+# folder and ${idol.best_checkpoint:FOLDER} finds the file when the cell starts), with the tables' gated bias-state EKF
+# inside at the settings Table 1 chose for it on validation trajectories (task.ekf_record: <T1>/building<k>/tuning.json,
+# written by Table 1's evaluation). So each cell depends on those two cells and on Table 1 through reproduced/table1,
+# not table1: reproduced/table1 makes Table 1 only where its table1.csv is absent (as make reproduce does, once), where
+# the phony table1 would re-run its evaluation (7.6 min on mini) each time a joint cell or Table 2 is made. A Table 1
+# made for fewer BUILDINGS has no record for the others: the cell then stops, naming the missing tuning.json
+# (make table1 remakes it).
+# On mini, 1 epoch of windows every 2000 samples (the experiment: 5 epochs every 100, 100x the steps): each step runs
+# the EKF sample by sample for its gradients (about 5 min per epoch of building 1 at every 400 samples, docs/results.md),
+# so the experiment's budget would take hours per building against make reproduce's 90 min for everything.
+# ($$$$ in JOINT_ARGS: make expands a cell's overrides twice, and the shell's single quotes keep the $ for Hydra.)
+POS_ARGS_mini_idol_joint := data.stride=2000 trainer.max_epochs=1
+EXPERIMENT_idol_joint := idol_joint  # make position MODEL=idol_joint
+JOINT_ARGS = +experiment=idol_joint building=$(1) subjects=all task.position_checkpoint=$(POS)/idol/$(1)/checkpoints/last.ckpt \
+	'task.orientation_checkpoint=$$$${idol.best_checkpoint:$(T1)/orientnet/$(1)}' task.ekf=bias_gated \
+	task.ekf_record=$(T1)/building$(subst b,,$(1))/tuning.json $(POS_ARGS_$(PRESET)_idol_joint)
+$(foreach b,b1 b2 b3,$(eval $(call cell_rule,$(POS)/idol_joint/$(b),$(call JOINT_ARGS,$(b)))))
+$(foreach b,b1 b2 b3,$(eval cell/$(POS)/idol_joint/$(b): cell/$(POS)/idol/$(b) cell/$(T1)/orientnet/$(b) reproduced/table1))
 
 T1_CELLS = $(foreach b,$(BUILDINGS),cell/$(T1)/orientnet/$(b) cell/$(T1)/brossard/$(b))
 ORIENTNET_CELLS := $(foreach b,b1 b2 b3,cell/$(T1)/orientnet/$(b))
-# The position runs each table reads (IONet only in building 1: Table 2 is its only table, as in the paper).
-TABLE2_CELLS := cell/$(T1)/orientnet/b1 $(foreach m,$(POSITION_MODELS),cell/$(POS)/$(m)/b1)
-TABLE3_CELLS := $(ORIENTNET_CELLS) $(foreach m,idol ronin_lstm ronin_tcn ronin_resnet tlio,$(foreach b,b1 b2 b3,cell/$(POS)/$(m)/$(b)))
+# The position runs each table reads (IONet only in building 1: Table 2 is its only table, as in the paper; the joint
+# fine-tuning's cells bring Table 1 with them, above).
+TABLE2_CELLS := cell/$(T1)/orientnet/b1 $(foreach m,$(POSITION_MODELS) idol_joint,cell/$(POS)/$(m)/b1)
+TABLE3_CELLS := $(ORIENTNET_CELLS) $(foreach m,idol ronin_lstm ronin_tcn ronin_resnet tlio idol_joint,$(foreach b,b1 b2 b3,cell/$(POS)/$(m)/$(b)))
 TABLE4_CELLS := cell/$(T1)/orientnet/b1 $(foreach m,ronin_lstm ronin_tcn ronin_resnet tlio,cell/$(POS)/$(m)/b1)
 CURRICULUM_CELLS := cell/$(POS)/idol/b1 cell/$(POS)/idol_fixed_length/b1
 MAGNETOMETER_CELLS := cell/$(T1)/orientnet/b1 cell/$(T1)/orientnet_magnetometer_off/b1
@@ -190,18 +213,18 @@ nexus5: cell/$(NEXUS5)/orientnet_scratch  ## the real-phone table on the Tyrex L
 
 ifneq ($(filter position,$(MAKECMDGOALS)),)
 ifeq ($(EXPERIMENT_$(MODEL)),)
-$(error make position: unknown MODEL=$(MODEL); choose from $(POSITION_MODELS) idol_fixed_length)
+$(error make position: unknown MODEL=$(MODEL); choose from $(POSITION_MODELS) idol_fixed_length idol_joint)
 endif
 endif
-position: $(foreach b,$(BUILDINGS),cell/$(POS)/$(MODEL)/$(b))  ## a position model per building (MODEL=idol|ionet|ronin_lstm|ronin_tcn|ronin_resnet|tlio; ground-truth orientation), runs in outputs/position/PRESET/MODEL/<building>, each trained where it has not completed
+position: $(foreach b,$(BUILDINGS),cell/$(POS)/$(MODEL)/$(b))  ## a position model per building (MODEL=idol|ionet|ronin_lstm|ronin_tcn|ronin_resnet|tlio; ground-truth orientation; MODEL=idol_joint: IDOL fine-tuned end to end after Table 1), runs in outputs/position/PRESET/MODEL/<building>, each trained where it has not completed
 
-position-inputs: $(sort $(TABLE2_CELLS) $(TABLE3_CELLS) $(TABLE4_CELLS))  # the runs Tables 2–4 read: Table 1's OrientNet runs (the learned orientation) and the position models, each trained where absent
+position-inputs: $(sort $(TABLE2_CELLS) $(TABLE3_CELLS) $(TABLE4_CELLS))  # the runs Tables 2–4 read: Table 1's OrientNet runs (the learned orientation), the position models and the joint fine-tuning (after Table 1), each trained where absent
 
 TABLE = $(TABLES_CLI) --position-runs $(POS) --orientation-runs $(T1)/orientnet
-table2: $(TABLE2_CELLS)  ## Table 2: position error in building 1, known vs unknown subjects (trains the OrientNet and position runs if absent)
+table2: $(TABLE2_CELLS)  ## Table 2: position error in building 1, known vs unknown subjects (trains the OrientNet and position runs, and Table 1 and the joint fine-tuning, if absent)
 	$(TABLE) --spec conf/tables/table2.yaml --out $(POS)/table2
 
-table3: $(TABLE3_CELLS)  ## Table 3: position error per building, separately trained (trains the runs if absent)
+table3: $(TABLE3_CELLS)  ## Table 3: position error per building, separately trained (trains the runs, and Table 1 and the joint fine-tuning, if absent)
 	$(TABLE) --spec conf/tables/table3.yaml --out $(POS)/table3
 
 table4: $(TABLE4_CELLS)  ## Table 4: R-LSTM, R-TCN, R-ResNet, TLIO in building 1 with API, learned and ground-truth orientation
@@ -232,22 +255,25 @@ CELLS_ablation-tbptt = $(TBPTT_CELLS)
 # The order make -j starts the reproduction's jobs in (measured on mini, minutes on one core): Table 1's cells
 # first, so that its evaluation (7.6 min, the longest) runs beside the position trainings rather than alone at
 # the end (make starts a table when its turn in this list comes and its cells are done, not earlier), then the
-# rest of the cells longest first, then the other tables longest first.
+# rest of the cells longest first, then the other tables longest first. The joint fine-tuning's cells come right after
+# Table 1, which they read (its EKF record): each starts as soon as Table 1 is made and a job is free.
 REPRODUCE_ORDER := cell/$(T1)/orientnet/b1 cell/$(T1)/orientnet_magnetometer_off/b1 \
 	cell/$(T1)/orientnet/b2 cell/$(T1)/orientnet/b3 $(foreach b,b1 b2 b3,cell/$(T1)/brossard/$(b)) \
 	cell/$(POS)/idol_fixed_length/b1 $(foreach b,b1 b2 b3,cell/$(POS)/idol/$(b)) cell/$(POS)/ronin_resnet/b1 \
-	cell/$(POS)/ionet/b1 cell/$(POS)/ronin_tcn/b1 reproduced/table1 \
+	cell/$(POS)/ionet/b1 cell/$(POS)/ronin_tcn/b1 reproduced/table1 $(foreach b,b1 b2 b3,cell/$(POS)/idol_joint/$(b)) \
 	$(foreach m,ronin_resnet ronin_tcn ronin_lstm tlio,$(foreach b,b2 b3,cell/$(POS)/$(m)/$(b))) cell/$(POS)/ronin_lstm/b1 \
 	cell/$(POS)/tlio/b1 cell/$(T1)/orientnet_tbptt/b1 \
 	$(addprefix reproduced/,table3 table4 table2 ablation-tbptt ablation-magnetometer ablation-curriculum)
 # reproduced/NAME: the table NAME made (after its cells) unless its file exists (FORCE=1 remakes it), its wall time
-# appended to wall_times.jsonl. The table's own make runs with FORCE= so that FORCE=1 trains each cell once.
+# appended to wall_times.jsonl. The table's own make runs with FORCE= so that FORCE=1 trains each cell once. make -n
+# runs this recipe too (it calls $(MAKE), to print the table's plan): a dry run (DRY_RUN) records no wall time.
+DRY_RUN = $(findstring n,$(firstword -$(MAKEFLAGS)))
 define reproduced_rule
 .PHONY: reproduced/$(1)
 reproduced/$(1): $$(CELLS_$(1))
-	@mkdir -p $$(REPORT_DIR); if [ -z "$$(FORCE)" ] && [ -e $$(DONE_$(1)) ]; then echo "$(1): done ($$(DONE_$(1)); FORCE=1 remakes)"; \
+	@$$(if $$(DRY_RUN),,mkdir -p $$(REPORT_DIR);) if [ -z "$$(FORCE)" ] && [ -e $$(DONE_$(1)) ]; then echo "$(1): done ($$(DONE_$(1)); FORCE=1 remakes)"; \
 	else start=$$$$(date +%s); $$(MAKE) --no-print-directory $(1) PRESET=$$(PRESET) SEED=$$(SEED) FORCE= || exit $$$$?; \
-	echo "{\"target\": \"$(1)\", \"seconds\": $$$$(( $$$$(date +%s) - start ))}" >> $$(REPORT_DIR)/wall_times.jsonl; fi
+	echo "{\"target\": \"$(1)\", \"seconds\": $$$$(( $$$$(date +%s) - start ))}" >> $$(if $$(DRY_RUN),/dev/null,$$(REPORT_DIR)/wall_times.jsonl); fi
 endef
 $(foreach t,$(REPRODUCED),$(eval $(call reproduced_rule,$(t))))
 reproduce-tables: $(REPRODUCE_ORDER) $(addprefix reproduced/,$(REPRODUCED))

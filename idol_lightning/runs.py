@@ -140,6 +140,19 @@ def best_checkpoint(folder: Path) -> Path:
     raise FileNotFoundError(f"{folder}: no checkpoint (no checkpoints/epoch_*.ckpt nor checkpoints/last.ckpt)")
 
 
+BEST_CHECKPOINT_RESOLVER = "idol.best_checkpoint"
+
+
+def register_resolvers() -> None:
+    """Register ``${idol.best_checkpoint:FOLDER}`` with OmegaConf (idempotent): the run folder's best
+    checkpoint (:func:`best_checkpoint`, the one the tables take), looked up when the config is resolved,
+    so a command can name a run that has not finished training when it is written (make's joint cells:
+    ``task.orientation_checkpoint='${idol.best_checkpoint:outputs/table1/mini/orientnet/b1}'``). A
+    relative FOLDER is taken from the working directory. Registered by ``train.py``."""
+    if not OmegaConf.has_resolver(BEST_CHECKPOINT_RESOLVER):
+        OmegaConf.register_new_resolver(BEST_CHECKPOINT_RESOLVER, lambda folder: str(best_checkpoint(Path(folder))))
+
+
 def task_kind(folder: Path, cfg: DictConfig) -> str:
     """The checkpoint kind a run trained (``ORIENTNET``, ``BROSSARD`` or ``POSITION``), from its
     ``task._target_``; a ``ConfigError`` naming ``folder/config.yaml`` for any other task."""

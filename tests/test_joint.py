@@ -99,6 +99,63 @@ def test_position_gradients_reach_orientnet_through_either_ekf(ekf):
     assert grads and all(torch.isfinite(g).all() for g in grads) and any(g.abs().sum() > 0 for g in grads)
 
 
+def test_the_tables_joint_row_measures_a_joint_run_trained_as_makes_cell(runs, tiny_root):
+    """make's joint cell names the OrientNet run by its folder (``${idol.best_checkpoint:FOLDER}``, the
+    file found when the run starts) and writes under ``<position runs>/idol_joint/b1``; Table 2's
+    ``idol_joint`` row finds that run there and measures it on building 1's known and unknown files."""
+    import json
+    import math
+
+    from omegaconf import OmegaConf
+
+    from idol_lightning.evaluation.tables import load_spec, run_table
+    from test_train_loop import _run
+
+    repo = Path(__file__).resolve().parents[1]
+    record = runs["tmp"] / "tuning_for_table.json"
+    record.write_text(json.dumps({"orientnet_ekf_bias": {"q_scale": 1e-6, "r_scale": 10.0, "cov_scale": 4.0}}))
+    position_runs = runs["tmp"] / "position_runs"
+    out = position_runs / "idol_joint" / "b1"
+    orientnet_run = runs["orientation"].parent.parent
+    _run("train.py", ["+experiment=idol_joint", "+debug=fast_dev_run", f"data.root={tiny_root}", "building=b1",
+                      "subjects=all", f"task.position_checkpoint={runs['position']}",
+                      "task.orientation_checkpoint=${idol.best_checkpoint:" + str(orientnet_run) + "}",
+                      "task.ekf=bias_gated", f"task.ekf_record={record}", "callbacks.curriculum.start=200",
+                      "callbacks.curriculum.end=200", "task.test_window=500", f"hydra.run.dir={out}"], runs["tmp"])
+    saved = OmegaConf.load(out / "config.yaml")
+    assert saved.task.orientation_checkpoint == saved.data.orientation_checkpoint == str(runs["orientation"])
+
+    spec = OmegaConf.load(repo / "conf/tables/table2.yaml")
+    spec.methods, spec.wandb = ["idol_joint"], False
+    OmegaConf.save(spec, runs["tmp"] / "table2_joint.yaml")
+    result = run_table(load_spec(runs["tmp"] / "table2_joint.yaml"), runs["tmp"] / "table2_joint",
+                       position_runs=position_runs, wandb=False)
+    assert not result["failed"], result["failed"]
+    row = result["rows"]["idol_joint"]
+    assert all(math.isfinite(row[f"{split}/{metric}"]) for split in ("known", "unknown")
+               for metric in ("ate", "t_rte", "d_rte", "orient_rmse")), row
+
+
+def test_an_unfinished_orientnet_run_named_by_folder_is_one_line(runs, tiny_root, tmp_path):
+    """``${idol.best_checkpoint:FOLDER}`` on a run that has not finished: train.py stops with one line naming it."""
+    import os
+    import subprocess
+    import sys
+
+    from idol_lightning.runs import RUNNING, write_status
+
+    folder = tmp_path / "orientnet_running"
+    write_status(folder, RUNNING)
+    repo = Path(__file__).resolve().parents[1]
+    proc = subprocess.run([sys.executable, str(repo / "train.py"), "+experiment=idol_joint", f"data.root={tiny_root}",
+                           f"task.position_checkpoint={runs['position']}",
+                           "task.orientation_checkpoint=${idol.best_checkpoint:" + str(folder) + "}",
+                           f"hydra.run.dir={tmp_path / 'joint'}"], cwd=tmp_path, capture_output=True, text=True,
+                          timeout=300, env={**os.environ, "WANDB_MODE": "disabled", "OMP_NUM_THREADS": "1"})
+    assert proc.returncode == 2, proc.stdout[-2000:] + proc.stderr[-2000:]
+    assert "Traceback" not in proc.stderr and f"{folder}: not finished" in proc.stderr, proc.stderr[-2000:]
+
+
 def test_the_ekf_record_and_its_errors(tmp_path):
     import json
 

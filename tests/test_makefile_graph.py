@@ -78,7 +78,8 @@ def test_reproduce_trains_every_cell_once_and_each_table_after_its_cells(project
                 | {f"{t1}/orientnet_magnetometer_off/b1", f"{t1}/orientnet_tbptt/b1"}
                 | {f"{pos}/{m}/b{b}" for m in ("idol", "ronin_lstm", "ronin_tcn", "ronin_resnet", "tlio")
                    for b in (1, 2, 3)}
-                | {f"{pos}/ionet/b1", f"{pos}/idol_fixed_length/b1"})
+                | {f"{pos}/ionet/b1", f"{pos}/idol_fixed_length/b1"}
+                | {f"{pos}/idol_joint/b{b}" for b in (1, 2, 3)})
     assert set(folders) == expected, (sorted(set(folders) - expected), sorted(expected - set(folders)))
 
     # Each table command starts after every cell it reads has ended (two jobs ran at once).
@@ -92,9 +93,18 @@ def test_reproduce_trains_every_cell_once_and_each_table_after_its_cells(project
         else:
             ended[starts[pid][1]] = n
     table2_start = next(n for n, c in starts.values() if "conf/tables/table2.yaml" in c)
-    for model in ("idol", "ionet", "ronin_lstm", "ronin_tcn", "ronin_resnet", "tlio"):
+    for model in ("idol", "ionet", "ronin_lstm", "ronin_tcn", "ronin_resnet", "tlio", "idol_joint"):
         cell = next(c for c in ended if c.startswith("train.py") and f"hydra.run.dir={pos}/{model}/b1" in c)
         assert ended[cell] < table2_start, f"table2 started before {model}/b1 ended"
+    # Each joint fine-tuning cell starts after the cells it starts from and Table 1 (its EKF record) have ended.
+    table1_end = next(ended[c] for c in ended
+                      if c.startswith("-m idol_lightning.cli.evaluate table1 ") and "--brossard-runs" in c)
+    for b in (1, 2, 3):
+        joint = next(n for n, c in starts.values() if f"hydra.run.dir={pos}/idol_joint/b{b}" in c)
+        for before in (f"{pos}/idol/b{b}", f"{t1}/orientnet/b{b}"):
+            cell = next(c for c in ended if c.startswith("train.py") and f"hydra.run.dir={before} " in c)
+            assert ended[cell] < joint, f"idol_joint/b{b} started before {before} ended"
+        assert table1_end < joint, f"idol_joint/b{b} started before Table 1 was made"
     tables = [c for c in calls if not c.startswith("train.py")]
     assert len(tables) == 8, tables  # Tables 1–4, the three ablations (tbptt: table + diagnostics), once each
     times = (project / "outputs/report/tiny/wall_times.jsonl").read_text()
@@ -103,6 +113,41 @@ def test_reproduce_trains_every_cell_once_and_each_table_after_its_cells(project
     log.unlink()
     again = _make(project, log, "-j2", "reproduce-tables")
     assert again.returncode == 0 and not log.exists(), (again.stdout[-2000:], log.read_text() if log.exists() else "")
+
+
+def test_make_n_lists_the_joint_cells_after_their_prerequisites(project):
+    """``make -n reproduce-tables PRESET=mini`` (the plan, nothing run): each building's joint fine-tuning cell
+    is listed after that building's IDOL position cell and Table-1 OrientNet cell and after Table 1's
+    evaluation (whose tuning.json it reads), before Tables 2-3, with the checkpoints and EKF record it
+    starts from and mini's budget; at paper scale it trains the experiment as written. A dry run writes
+    nothing (no wall times)."""
+    def plan(preset: str) -> list[str]:
+        proc = subprocess.run(["make", "--no-print-directory", "-n", "reproduce-tables", f"PRESET={preset}"],
+                              cwd=project, env={**os.environ, "MAKEFLAGS": ""}, capture_output=True, text=True,
+                              timeout=300)
+        assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+        return proc.stdout.splitlines()
+
+    lines = plan("mini")
+    pos, t1 = "outputs/position/mini", "outputs/table1/mini"
+
+    def first(text: str) -> int:
+        return next(n for n, line in enumerate(lines) if text in line)
+
+    for b in (1, 2, 3):
+        joint = first(f"hydra.run.dir={pos}/idol_joint/b{b} ")
+        assert first(f"hydra.run.dir={pos}/idol/b{b} ") < joint and first(f"hydra.run.dir={t1}/orientnet/b{b} ") < joint
+        assert first("idol_lightning.cli.evaluate table1 ") < joint < first("conf/tables/table3.yaml")
+        for override in ("+experiment=idol_joint", f"building=b{b}", "subjects=all",
+                         f"task.position_checkpoint={pos}/idol/b{b}/checkpoints/last.ckpt",
+                         f"'task.orientation_checkpoint=${{idol.best_checkpoint:{t1}/orientnet/b{b}}}'",
+                         "task.ekf=bias_gated", f"task.ekf_record={t1}/building{b}/tuning.json",
+                         "data.stride=2000", "trainer.max_epochs=1"):
+            assert f" {override} " in lines[joint], (override, lines[joint][:600])
+    assert first(f"hydra.run.dir={pos}/idol_joint/b1 ") < first("conf/tables/table2.yaml")
+    assert not (project / "outputs").exists()
+    paper = next(line for line in plan("paper") if "hydra.run.dir=outputs/position/paper/idol_joint/b1 " in line)
+    assert "data.stride=" not in paper and "trainer.max_epochs=" not in paper
 
 
 def test_force_retrains_each_cell_once_not_once_per_table(project, tmp_path):

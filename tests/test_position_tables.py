@@ -75,6 +75,26 @@ def test_a_position_table_evaluates_on_the_commands_torch_threads(tmp_path, monk
         torch.set_num_threads(before)
 
 
+@pytest.mark.parametrize("table", ["table2", "table3"])
+def test_tables_2_and_3_have_the_joint_fine_tuning_row(table):
+    """The ``idol_joint`` row of Tables 2-3 resolves: the spec names it after the two-stage pipeline it
+    starts from, the position methods config makes it a JointMethod that needs a position checkpoint,
+    found under ``<position runs>/idol_joint/`` (where make's ``cell/<POS>/idol_joint/b<k>`` trains it),
+    and the paper's number beside it is the paper's IDOL (its end-to-end model)."""
+    import hydra
+
+    from idol_lightning.evaluation.tables.spec import checkpoint_kind, load_spec, methods_config_path
+    from idol_lightning.methods.position.joint import JointMethod
+    from idol_lightning.runs import POSITION, load_methods_config
+
+    spec = load_spec(REPO / f"conf/tables/{table}.yaml")
+    assert spec["methods"].index("idol_learned") < spec["methods"].index("idol_joint")
+    node = load_methods_config(methods_config_path(spec), only=["idol_joint"])["idol_joint"]
+    assert hydra.utils.get_class(node["_target_"]) is JointMethod
+    assert node["runs"] == "idol_joint" and checkpoint_kind(node) == POSITION
+    assert spec["paper"]["idol_joint"] == spec["paper"]["idol_learned"]
+
+
 def test_a_missing_spec_is_one_line_and_exit_2(tmp_path):
     proc = _table(["--spec", str(tmp_path / "nope.yaml"), "--position-runs", str(tmp_path), "--out", str(tmp_path)],
                   tmp_path)

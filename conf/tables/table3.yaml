@@ -5,8 +5,11 @@ columns:
   - {label: building1, building: 1, split: known}
   - {label: building2, building: 2, split: known}
   - {label: building3, building: 3, split: known}
-# The paper's rows (IONet omitted as in the paper; baselines on the phone API's orientation) and IDOL on all three sources.
-methods: [pdr, ronin_lstm_api, ronin_tcn_api, ronin_resnet_api, tlio_api, idol_api, idol_learned, idol_ground_truth]
+# The paper's rows (IONet omitted as in the paper; baselines on the phone API's orientation), IDOL on all three sources,
+# and IDOL fine-tuned end to end (idol_joint: its runs under <position runs>/idol_joint/, make's
+# cell/<POS>/idol_joint/b{1,2,3}) beside the two-stage pipeline it starts from (idol_learned).
+methods: [pdr, ronin_lstm_api, ronin_tcn_api, ronin_resnet_api, tlio_api, idol_api, idol_learned, idol_ground_truth,
+          idol_joint]
 # The final epoch of each position run: on mini, validation is one 3-minute trajectory per building, and
 # picking the best epoch on it chose building 1's epoch 8 (mid-curriculum, 1100-sample windows; test ATE
 # 8.12 m against 5.39 m for the final epoch, README).
@@ -22,3 +25,4 @@ paper:                   # ATE, T-RTE, D-RTE (m) on the real IDOL data
   ronin_resnet_api: {building1: [10.48, 6.20, 0.53], building2: [35.44, 15.71, 0.49], building3: [14.11, 11.78, 0.60]}
   tlio_api: {building1: [5.44, 3.33, 0.38], building2: [8.69, 8.86, 0.33], building3: [6.88, 6.68, 0.34]}
   idol_learned: {building1: [4.99, 2.37, 0.34], building2: [8.33, 5.97, 0.41], building3: [6.62, 2.86, 0.26]}
+  idol_joint: {building1: [4.99, 2.37, 0.34], building2: [8.33, 5.97, 0.41], building3: [6.62, 2.86, 0.26]}   # the paper's IDOL is its end-to-end model: the same row

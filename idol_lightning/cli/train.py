@@ -31,13 +31,14 @@ from typing import Any
 import hydra
 from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
-from omegaconf import DictConfig, ListConfig
+from omegaconf import DictConfig, ListConfig, OmegaConf
 
 from idol_lightning.cli import CONFIG_DIR
 from idol_lightning.cli.console import find_user_error, print_run_summary, report_error
-from idol_lightning.runs import COMPLETED, FAILED, RUNNING, read_status, write_status
+from idol_lightning.runs import COMPLETED, FAILED, RUNNING, read_status, register_resolvers, write_status
 
 log = logging.getLogger(__name__)
+register_resolvers()  # ${idol.best_checkpoint:FOLDER} (runs.register_resolvers)
 
 
 def _objective(cfg: DictConfig, metrics: dict[str, Any]) -> float | None:
@@ -80,7 +81,7 @@ def main(cfg: DictConfig) -> float | None:
     quiet_libraries()
     hydra_cfg = HydraConfig.get()
     job_dir = Path(hydra_cfg.runtime.output_dir)
-    overrides = list(hydra_cfg.overrides.task)
+    overrides = OmegaConf.to_container(hydra_cfg.overrides.task, resolve=False)  # as typed, ${...} unresolved
     done = completed_status(job_dir) if cfg.get("resume", False) else None
     if done is not None:
         log.info("%s: completed already (status.json); resume=true skips it", job_dir)
