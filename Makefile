@@ -302,7 +302,7 @@ reproduce: install  ## every table of the paper and the ablations on PRESET, JOB
 REPORT_NAME := $(if $(filter paper,$(PRESET)),REPORT_paper,REPORT)
 REPORT_FIGURES := $(shell echo $(REPORT_NAME) | tr A-Z a-z)_figures
 # Every training cell of make reproduce, listed in the report with its status, epochs and training time.
-REPRODUCE_CELLS = $(sort $(patsubst cell/%,%,$(foreach t,$(REPRODUCED),$(CELLS_$(t)))))
+REPRODUCE_CELLS = $(sort $(patsubst cell/%,%,$(filter cell/%,$(foreach t,$(REPRODUCED),$(CELLS_$(t))))))
 report: install  ## REPORT.md of PRESET from the tables make reproduce wrote, with every cell's status and training time (outputs/report/PRESET; mini and paper also docs/REPORT.md, docs/REPORT_paper.md)
 	@status=0; $(EVAL) report --preset $(PRESET) --out $(REPORT_DIR)/$(REPORT_NAME).md --wall-times $(REPORT_DIR)/wall_times.jsonl \
 	  --cells $(REPRODUCE_CELLS) || status=$$?; \
