@@ -3,7 +3,7 @@
 ``PROJECT_ROOT`` is the checkout that holds ``conf/`` (the parent of this package). The config
 resolver ``${idol.project_root:}`` returns it; ``conf/paths/default.yaml`` puts the data
 (``data/``) and run folders (``outputs/``) under it unless the environment variable ``IDOL_ROOT``
-names another root; ``${idol.phones_suffix:<mode>}``, ``${idol.field_suffix:<model>}`` and ``${idol.api_suffix:<model>}`` (and ``${idol.site_suffix:<site>}``) name a simulated root after its phones, building field, phone API (and site field)
+names another root; ``${idol.phones_suffix:<mode>}``, ``${idol.field_suffix:<model>}`` and ``${idol.api_suffix:<model>}`` (and ``${idol.site_suffix:<site>}``, ``${idol.north_suffix:<north>}``, ``${idol.carry_suffix:<carry>}``) name a simulated root after its phones, building field, phone API (and site field, north, carrying mode)
 (``conf/data/sim.yaml``). Registered on import of :mod:`idol_lightning`.
 """
 from __future__ import annotations
@@ -29,6 +29,10 @@ def register_resolvers() -> None:
         OmegaConf.register_new_resolver("idol.api_suffix", api_suffix)
     if not OmegaConf.has_resolver("idol.site_suffix"):
         OmegaConf.register_new_resolver("idol.site_suffix", site_suffix)
+    if not OmegaConf.has_resolver("idol.north_suffix"):
+        OmegaConf.register_new_resolver("idol.north_suffix", north_suffix)
+    if not OmegaConf.has_resolver("idol.carry_suffix"):
+        OmegaConf.register_new_resolver("idol.carry_suffix", carry_suffix)
     if not OmegaConf.has_resolver("idol.required"):
         OmegaConf.register_new_resolver("idol.required", required)
     if not OmegaConf.has_resolver("idol.run_tags"):
@@ -60,6 +64,18 @@ def site_suffix(site: str) -> str:
     """The folder-name suffix of a root simulated with the site field ``site`` (``data.simulate.site``):
     none for ``default`` (the root written before sites could be chosen), else ``-site_<site>``."""
     return "" if site == "default" else f"-site_{site}"
+
+
+def north_suffix(north: str) -> str:
+    """The folder-name suffix of a root simulated with ``north`` (``data.simulate.north``): none for
+    ``random`` (the root written before north could be chosen), else ``-north_<north>``."""
+    return "" if north == "random" else f"-north_{north}"
+
+
+def carry_suffix(carry: str) -> str:
+    """The folder-name suffix of a root simulated with the carrying mode ``carry`` (``data.simulate.carry``):
+    none for ``texting`` (the root written before carrying modes could be chosen), else ``-carry_<carry>``."""
+    return "" if carry == "texting" else f"-carry_{carry}"
 
 
 def required(what: str) -> None:

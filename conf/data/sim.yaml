@@ -1,6 +1,6 @@
 # The embedded default: the simulator writes an IDOL-layout root on first use, read by the IDOL reader.
 _target_: idol_lightning.data.datamodule.OrientationDataModule
-root: ${paths.data_dir}/sim-${data.simulate.preset}-seed${data.simulate.seed}${idol.phones_suffix:${data.simulate.phones}}${idol.field_suffix:${data.simulate.field}}${idol.api_suffix:${data.simulate.api}}${idol.site_suffix:${data.simulate.site}}
+root: ${paths.data_dir}/sim-${data.simulate.preset}-seed${data.simulate.seed}${idol.phones_suffix:${data.simulate.phones}}${idol.field_suffix:${data.simulate.field}}${idol.api_suffix:${data.simulate.api}}${idol.site_suffix:${data.simulate.site}}${idol.north_suffix:${data.simulate.north}}${idol.carry_suffix:${data.simulate.carry}}
 dataset: idol
 simulate:
   preset: mini       # tiny | mini | paper
@@ -10,6 +10,9 @@ simulate:
   field: dipoles     # dipoles | structural: the buildings' magnetic field model (docs/data.md)
   api: vqf           # vqf | realistic: the phone's own orientation (iphoneOrient*), realistic = as poor as real phones
   site: default      # default (48–52 µT, 58–64°) | tyrex_room (40–45 µT, 55–61°): the Earth field's range
+  north: random      # random (magnetic north at a random heading per building) | enu (north along world +y)
+  carry: texting     # texting (screen up in front) | mixed (each recording one of the Tyrex motions)
+                     # | phoning | ar | swinging | front_pocket | back_pocket | running_hand | running_pocket
 buildings: [1]
 fit_splits: [train]
 test_splits: [known]

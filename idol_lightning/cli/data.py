@@ -36,7 +36,7 @@ def _simulate(args: argparse.Namespace) -> int:
     from idol_lightning.data.simulator import simulate_dataset
 
     summary = simulate_dataset(args.out, preset=args.preset, seed=args.seed, phones=args.phones, field=args.field,
-                               api=args.api, site=args.site)
+                               api=args.api, site=args.site, north=args.north, carry=args.carry)
     table = Table(title=f"simulated preset {summary['preset']} (seed {summary['seed']}, phones {summary['phones']}, "
                         f"field {summary['field']}, api {summary['api']}) "
                         f"into {summary['out_dir']}")
@@ -183,6 +183,13 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--site", default="default", metavar="{default,tyrex_room}",
                      help="the range of the buildings' Earth field: default (48-52 uT, inclination 58-64 deg) or "
                           "tyrex_room (40-45 uT, 55-61 deg: the Tyrex Nexus 5 recordings' room; docs/data.md)")
+    sim.add_argument("--north", default="random", metavar="{random,enu}",
+                     help="where magnetic north lies: random (a random heading per building; default) or enu "
+                          "(along +y of the world frame, as in the Tyrex and Android worlds; docs/data.md)")
+    sim.add_argument("--carry", default="texting", metavar="{texting,mixed,...}",
+                     help="how the phone is carried while walking: texting (screen up in front; default), mixed "
+                          "(each recording one of the Tyrex motions), or one of phoning, ar, swinging, "
+                          "front_pocket, back_pocket, running_hand, running_pocket for all (docs/data.md)")
     sim.set_defaults(func=_simulate)
     val = sub.add_parser("validate", help="read every trajectory of a root and report problems",
                          description="Read every trajectory of a dataset root as training would (columns, "

@@ -199,11 +199,11 @@ class OrientationDataModule(L.LightningDataModule):
             from idol_lightning.data.simulator import simulate_if_absent
 
             phones, field, api = sim.get("phones", "single"), sim.get("field", "dipoles"), sim.get("api", "vqf")
-            site = sim.get("site", "default")
-            log.info("simulating preset %s (seed %s, phones %s, field %s, api %s, site %s) into %s", sim["preset"],
-                     sim.get("seed", 0), phones, field, api, site, self.root)
+            site, north, carry = sim.get("site", "default"), sim.get("north", "random"), sim.get("carry", "texting")
+            log.info("simulating preset %s (seed %s, phones %s, field %s, api %s, site %s, north %s, carry %s) into %s",
+                     sim["preset"], sim.get("seed", 0), phones, field, api, site, north, carry, self.root)
             simulate_if_absent(self.root, preset=sim["preset"], seed=int(sim.get("seed", 0)), phones=phones,
-                               field=field, api=api, site=site)
+                               field=field, api=api, site=site, north=north, carry=carry)
 
     def _read(self, splits: Sequence[str], trials: Optional[Sequence[str]]) -> list[Trajectory]:
         if self.hparams.dataset == "broad":

@@ -168,10 +168,28 @@ def check_site(site: str) -> str:
     return site
 
 
-def earth_field(rng: np.random.Generator, site: str = "default") -> np.ndarray:
+#: Where magnetic north lies, ``data.simulate.north``: ``random`` at a random heading in each building
+#: (the files written before north could be chosen); ``enu`` along +y of the shared world frame (east,
+#: north, up), as in the Tyrex recordings' Qualisys world and Android's rotation-vector world.
+NORTH_MODES = ("random", "enu")
+
+
+def check_north(north: str) -> str:
+    """``north`` if it is one of :data:`NORTH_MODES`; else a :class:`ValueError` naming the choices."""
+    if north not in NORTH_MODES:
+        raise ValueError(f"north={north!r} (data.simulate.north, idol-data simulate --north) is not a north "
+                         f"mode; choose one of {', '.join(NORTH_MODES)}")
+    return north
+
+
+def earth_field(rng: np.random.Generator, site: str = "default", north: str = "random",
+                building_yaw: float = 0.0) -> np.ndarray:
     """Earth field (µT, building frame) of ``site`` (:data:`SITE_FIELDS`; ``default`` 48–52 µT,
-    inclination 58–64°), north at a random heading. Every site draws the same three numbers from
-    ``rng``, so the rest of the building does not depend on ``site``.
+    inclination 58–64°). ``north`` (:data:`NORTH_MODES`): ``random`` north at a random heading in the
+    building frame; ``enu`` north along +y of the shared world frame, i.e. at heading
+    ``π/2 − building_yaw`` (rad) in the building frame, which ``building_yaw`` (``BUILDING_YAW``)
+    rotates into the world. Every site and north draws the same three numbers from ``rng``, so the
+    rest of the building does not depend on them.
 
     The heading of magnetic north in the building frame combines the building's orientation and the
     local declination (a few degrees), neither of which matters separately here.
@@ -179,9 +197,11 @@ def earth_field(rng: np.random.Generator, site: str = "default") -> np.ndarray:
     (f_lo, f_hi), (i_lo, i_hi) = SITE_FIELDS[check_site(site)]
     magnitude = rng.uniform(f_lo, f_hi)
     inclination = np.deg2rad(rng.uniform(i_lo, i_hi))
-    north = rng.uniform(-np.pi, np.pi)
+    heading = rng.uniform(-np.pi, np.pi)  # drawn for every north, so that the stream stays the same
+    if check_north(north) == "enu":
+        heading = 0.5 * np.pi - building_yaw
     h = magnitude * np.cos(inclination)
-    return np.array([h * np.cos(north), h * np.sin(north), -magnitude * np.sin(inclination)])
+    return np.array([h * np.cos(heading), h * np.sin(heading), -magnitude * np.sin(inclination)])
 
 
 def corridor_graph(spec: BuildingSpec, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -448,13 +468,15 @@ def structural_field_on_grid(spec: StructuralSpec, nodes: np.ndarray, edges: np.
 
 
 @functools.lru_cache(maxsize=8)
-def make_building(number: int, seed: int = 0, field: str = "dipoles", site: str = "default") -> Building:
+def make_building(number: int, seed: int = 0, field: str = "dipoles", site: str = "default",
+                  north: str = "random") -> Building:
     """Building ``number`` (1, 2 or 3) of the dataset generated with ``seed`` (cached; do not mutate).
 
     ``field``: ``"dipoles"`` (the default: steel dipoles along the walls and hot spots) or
     ``"structural"`` (the hot spots, with the walls' steel as slabs, columns, beams and conduits;
     the same plan, Earth field and hot spots). ``site`` (:data:`SITE_FIELDS`): the range the Earth
-    field is drawn from (the same plan; the steel is induced by that field).
+    field is drawn from (the same plan; the steel is induced by that field). ``north``
+    (:data:`NORTH_MODES`): where magnetic north lies (``enu``: along the world frame's +y).
     """
     if number not in BUILDING_SPECS:
         raise ValueError(f"unknown building {number!r}; the simulator has {sorted(BUILDING_SPECS)}")
@@ -462,7 +484,7 @@ def make_building(number: int, seed: int = 0, field: str = "dipoles", site: str 
         raise ValueError(f"unknown field model {field!r}; choose one of {list(FIELD_MODELS)}")
     spec = BUILDING_SPECS[number]
     rng = np.random.default_rng(np.random.SeedSequence([seed, 1, number]))
-    b_earth = earth_field(rng, site)
+    b_earth = earth_field(rng, site, north, float(BUILDING_YAW[number]))
     nodes, edges = corridor_graph(spec, rng)
     positions, moments = steel_dipoles(spec, nodes, edges, b_earth, rng)
     if field == "structural":  # the structure replaces the wall dipoles; the hot spots stay

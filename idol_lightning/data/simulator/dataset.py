@@ -32,7 +32,8 @@ from idol_lightning.data.idol_layout import (
 )
 from idol_lightning.data.simulator.api_filter import api_orientation, check_api_model
 from idol_lightning.data.simulator.api_realistic import START_HARD_IRON_ERROR_UT, realistic_api_orientation
-from idol_lightning.data.simulator.buildings import FIELD_MODELS, SITE_FIELDS, Building, make_building
+from idol_lightning.data.simulator.buildings import FIELD_MODELS, NORTH_MODES, SITE_FIELDS, Building, make_building
+from idol_lightning.data.simulator.carrying import Carry, check_carry, draw_carry
 from idol_lightning.data.simulator.motion import DT, RATE, simulate_motion
 from idol_lightning.data.simulator.noise import smooth_noise
 from idol_lightning.data.simulator.phones import Phone, check_phone_mode, make_phones
@@ -59,13 +60,15 @@ def stencil_phone_quaternion() -> np.ndarray:
 
 
 def simulate_recording(building: Building, subject: Subject, duration: float, rng: np.random.Generator,
-                       phone: Phone, t0: float, calibration_s: float = 0.0, api: str = "vqf") -> tuple[dict, dict]:
+                       phone: Phone, t0: float, calibration_s: float = 0.0, api: str = "vqf",
+                       carry: Optional[Carry] = None) -> tuple[dict, dict]:
     """One recording with ``phone``: ``(columns, record)`` with the IDOL columns and a JSON-ready description.
 
     ``api`` (:data:`~idol_lightning.data.simulator.api_filter.API_MODELS`) chooses the phone's own
     orientation estimate; it draws as many numbers from ``rng`` as ``vqf`` does, so every other column
-    is the same for both."""
-    motion = simulate_motion(building, subject, duration, rng, calibration_s)
+    is the same for both. ``carry``: how the phone is carried during the walk (None: texting;
+    :func:`~idol_lightning.data.simulator.motion.simulate_motion`)."""
+    motion = simulate_motion(building, subject, duration, rng, calibration_s, carry)
     n = len(motion.t)
     magnetometer = dataclasses.replace(phone.magnetometer,
                                        hard_iron=phone.magnetometer.hard_iron + rng.normal(0.0, HARD_IRON_DRIFT, 3))
@@ -113,6 +116,8 @@ def simulate_recording(building: Building, subject: Subject, duration: float, rn
         "api_hard_iron_estimate": hard_iron_estimate.tolist(),
         "api_frame_yaw": api_yaw,
     }
+    if carry is not None:  # texting: the record written before carrying modes could be chosen
+        record["carry"] = carry.to_dict()
     if api != "vqf":  # vqf: the record written before API models could be chosen
         record["api_hard_iron_relearnt"] = int(np.count_nonzero(np.any(np.diff(os_hard_iron, axis=0) != 0.0, axis=1)))
         record["api_hard_iron_final"] = os_hard_iron[-1].tolist()
@@ -132,7 +137,8 @@ def _prepare_output(out_dir: Path) -> None:
 
 
 def simulate_dataset(out_dir: Path, preset: str = "mini", seed: int = 0, phones: str = "single",
-                     field: str = "dipoles", api: str = "vqf", site: str = "default") -> dict:
+                     field: str = "dipoles", api: str = "vqf", site: str = "default", north: str = "random",
+                     carry: str = "texting") -> dict:
     """Write a simulated dataset in the IDOL layout to ``out_dir``; returns a summary.
 
     ``phones`` (:data:`~idol_lightning.data.simulator.phones.PHONE_MODES`): ``"single"`` one phone
@@ -148,8 +154,15 @@ def simulate_dataset(out_dir: Path, preset: str = "mini", seed: int = 0, phones:
     (an Android-like OS hard-iron estimate and fusion; docs/data.md); only ``iphoneOrient*`` and the
     records differ. ``site`` (:data:`~idol_lightning.data.simulator.buildings.SITE_FIELDS`): the range
     each building's Earth field is drawn from, ``"default"`` (the files written before sites could be
-    chosen) or ``"tyrex_room"`` (the Tyrex recordings' room, 40–45 µT, 55–61°). Same
-    ``(preset, seed, phones, field, api, site)`` → byte-identical files. The summary holds the number of files, hours per ``building{b}`` and split, total hours
+    chosen) or ``"tyrex_room"`` (the Tyrex recordings' room, 40–45 µT, 55–61°). ``north``
+    (:data:`~idol_lightning.data.simulator.buildings.NORTH_MODES`): ``"random"`` (the default: magnetic
+    north at a random heading per building, the files written before north could be chosen) or
+    ``"enu"`` (north along +y of the shared world frame, as in the Tyrex and Android worlds).
+    ``carry`` (:data:`~idol_lightning.data.simulator.carrying.CARRY_MODES`): how the phone is carried
+    during the walk, ``"texting"`` (the default: screen up in front, the files written before carrying
+    modes could be chosen), one pose for all, or ``"mixed"`` (each recording draws one of the Tyrex
+    motions from its own stream, ``SeedSequence([seed, 10, b, split, i])``). Same
+    ``(preset, seed, phones, field, api, site, north, carry)`` → byte-identical files. The summary holds the number of files, hours per ``building{b}`` and split, total hours
     and the seconds taken. Torch runs single-threaded meanwhile (its per-call threading costs more
     than it gains on these elementwise operations).
     """
@@ -161,23 +174,28 @@ def simulate_dataset(out_dir: Path, preset: str = "mini", seed: int = 0, phones:
     if site not in SITE_FIELDS:
         raise ConfigError(f"site={site!r} (data.simulate.site, idol-data simulate --site) is not a site field; "
                           f"choose one of {', '.join(SITE_FIELDS)}")
+    if north not in NORTH_MODES:
+        raise ConfigError(f"north={north!r} (data.simulate.north, idol-data simulate --north) is not a north "
+                          f"mode; choose one of {', '.join(NORTH_MODES)}")
+    check_carry(carry)
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
-        return _simulate_dataset(Path(out_dir), preset, seed, phones, field, api, site)
+        return _simulate_dataset(Path(out_dir), preset, seed, phones, field, api, site, north, carry)
     finally:
         torch.set_num_threads(threads)
 
 
 def simulate_if_absent(out_dir: Path, preset: str = "mini", seed: int = 0, phones: str = "single",
-                       field: str = "dipoles", api: str = "vqf", site: str = "default") -> Optional[dict]:
+                       field: str = "dipoles", api: str = "vqf", site: str = "default", north: str = "random",
+                       carry: str = "texting") -> Optional[dict]:
     """:func:`simulate_dataset` into ``out_dir`` unless it already holds files; returns the summary, or
     None when nothing was simulated.
 
     Safe when several processes start at once on the same ``out_dir`` (``make -j`` trainings on a fresh
     checkout): each simulates into a private sibling folder and renames it into place, so ``out_dir``
     only ever appears complete; a process that finds it already renamed by another discards its own
-    copy (the simulation is deterministic in ``preset``, ``seed``, ``phones``, ``field``, ``api``, ``site``: the copies
+    copy (the simulation is deterministic in its options, ``preset`` to ``carry``: the copies
     are the same data)."""
     out_dir = Path(out_dir)
     if out_dir.exists() and any(out_dir.iterdir()):
@@ -185,7 +203,8 @@ def simulate_if_absent(out_dir: Path, preset: str = "mini", seed: int = 0, phone
     partial = out_dir.with_name(f".{out_dir.name}.partial-{os.getpid()}")
     shutil.rmtree(partial, ignore_errors=True)
     try:
-        summary = simulate_dataset(partial, preset=preset, seed=seed, phones=phones, field=field, api=api, site=site)
+        summary = simulate_dataset(partial, preset=preset, seed=seed, phones=phones, field=field, api=api, site=site,
+                                   north=north, carry=carry)
         try:
             os.rename(partial, out_dir)  # atomic; replaces an empty out_dir, fails on a complete one
         except OSError:
@@ -197,7 +216,8 @@ def simulate_if_absent(out_dir: Path, preset: str = "mini", seed: int = 0, phone
     return {**summary, "out_dir": str(out_dir)}
 
 
-def _simulate_dataset(out_dir: Path, preset: str, seed: int, phones: str, field: str, api: str, site: str) -> dict:
+def _simulate_dataset(out_dir: Path, preset: str, seed: int, phones: str, field: str, api: str, site: str,
+                      north: str, carry: str) -> dict:
     start = time.perf_counter()
     spec = get_preset(preset)
     _prepare_output(out_dir)
@@ -207,7 +227,7 @@ def _simulate_dataset(out_dir: Path, preset: str, seed: int, phones: str, field:
     records: dict[str, dict] = {}
     hours: dict[str, dict[str, float]] = {}
     for b, split in spec.folders:
-        building = buildings[b] = make_building(b, seed, field, site)
+        building = buildings[b] = make_building(b, seed, field, site, north)
         rng = np.random.default_rng(np.random.SeedSequence([seed, 3, b, SPLITS.index(split)]))
         pool = subject_pool(split)
         n_files = spec.files[(b, split)]
@@ -223,8 +243,9 @@ def _simulate_dataset(out_dir: Path, preset: str, seed: int, phones: str, field:
             file_rng = np.random.default_rng(np.random.SeedSequence([seed, 3, b, SPLITS.index(split), i + 1]))
             calibration_s = spec.calibration_s if (len(records) % 3 == 0) else 0.0
             t0 = EPOCH0 + 3600.0 * len(records) + float(file_rng.uniform(0.0, 600.0))
+            pose = draw_carry(carry, np.random.default_rng(np.random.SeedSequence([seed, 10, b, SPLITS.index(split), i])))
             columns, record = simulate_recording(building, subjects[int(sid)], float(duration), file_rng,
-                                                 subject_phones[int(sid)], t0, calibration_s, api)
+                                                 subject_phones[int(sid)], t0, calibration_s, api, pose)
             if phones != "single":  # single: the records written before phones could be chosen
                 record["phone"] = subject_phones[int(sid)].to_dict()
             write_recording(folder / f"{i}.feather", columns)
@@ -248,6 +269,10 @@ def _simulate_dataset(out_dir: Path, preset: str, seed: int, phones: str, field:
         description["api_model"] = api
     if site != "default":  # default: the description written before sites could be chosen
         description["site"] = site
+    if north != "random":  # random: the description written before north could be chosen
+        description["north"] = north
+    if carry != "texting":  # texting: the description written before carrying modes could be chosen
+        description["carry"] = carry
     (out_dir / SIMULATION_FILE).write_text(json.dumps(description, indent=1) + "\n")
     return {
         "out_dir": str(out_dir),
@@ -257,6 +282,8 @@ def _simulate_dataset(out_dir: Path, preset: str, seed: int, phones: str, field:
         "field": field,
         "api": api,
         "site": site,
+        "north": north,
+        "carry": carry,
         "files": len(records),
         "hours": hours,
         "total_hours": float(sum(sum(h.values()) for h in hours.values())),

@@ -10,6 +10,7 @@ maps the device (phone) frame to it.
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Optional
 
@@ -17,6 +18,7 @@ import numpy as np
 
 from idol_lightning.data.idol_layout import STANDARD_GRAVITY
 from idol_lightning.data.simulator.buildings import Building
+from idol_lightning.data.simulator.carrying import STOW_SIGMA_S, Carry, blend, carried_pose
 from idol_lightning.data.simulator.noise import band_noise, gaussian_smooth, smooth_noise
 from idol_lightning.data.simulator.subjects import Subject
 from idol_lightning.geometry.quaternion import (
@@ -151,11 +153,16 @@ def _hold_offsets(n: int, walk: tuple[int, int], subject: Subject, rng: np.rando
 
 
 def simulate_motion(building: Building, subject: Subject, duration: float, rng: np.random.Generator,
-                    calibration_s: float = 0.0) -> Motion:
+                    calibration_s: float = 0.0, carry: Optional[Carry] = None) -> Motion:
     """Simulate ``duration`` s of one recording by ``subject`` in ``building``.
 
-    ``calibration_s > 0`` adds calibration rotations of that length after the first jostle.
+    ``calibration_s > 0`` adds calibration rotations of that length after the first jostle. ``carry``
+    (:mod:`~idol_lightning.data.simulator.carrying`): None holds the phone screen-up in front (texting,
+    the motion simulated before carrying modes could be chosen); a :class:`Carry` moves it into that
+    pose for the walk (running also replaces the subject's gait) and draws nothing more from ``rng``.
     """
+    if carry is not None and carry.gait:
+        subject = dataclasses.replace(subject, **carry.gait)
     n = int(round(duration * RATE))
     t = np.arange(n) * DT
     # Timeline (s): still, jostle, still, [calibration, still], walking, still, jostle, still.
@@ -202,6 +209,7 @@ def simulate_motion(building: Building, subject: Subject, duration: float, rng: 
     xy = body_xy + (lateral + sway)[:, None] * left + (subject.hold_distance + surge)[:, None] * forward
     z = subject.hold_height + 0.03 * smooth_noise(rng, n, 5.0 * RATE)[:, 0] + subject.bounce * envelope * np.cos(gait_phase)
     p = np.column_stack([xy, z])
+    p_hold = p.copy()
 
     # Orientation: heading + grip offset, hand tilt, gait wobble, then jostles, calibration, tremor.
     phases = rng.uniform(0, 2 * np.pi, 3)
@@ -224,6 +232,13 @@ def simulate_motion(building: Building, subject: Subject, duration: float, rng: 
     q = quat_mul(quat_mul(from_yaw(yaw), from_rotvec(np.column_stack([zeros, pitch, zeros]))),
                  quat_mul(from_rotvec(np.column_stack([roll, zeros, zeros])), from_rotvec(rotvec)))
     q = normalize(q)
+    if carry is not None:  # the same walk, tremor and jostles; the phone carried during the walk
+        trunk = body_xy + (lateral + sway)[:, None] * left + surge[:, None] * forward
+        p_carry, q_carry = carried_pose(carry, trunk, heading, gait_phase, envelope, subject.bounce)
+        small = np.column_stack([wander[:, 1], wander[:, 0], 0.5 * wander[:, 2]]) + rotvec
+        stowed = _window(n, walk[0], walk[1], STOW_SIGMA_S * RATE)
+        p = p + stowed[:, None] * (p_carry - p_hold)
+        q = normalize(blend(q, quat_mul(q_carry, from_rotvec(small)), stowed))
     acc, specific_force, omega = device_kinematics(p, q)
     return Motion(t=t, p=p, q=q, acc=acc, specific_force=specific_force, omega=omega,
                   calibration=calibration, walking=walk_span)
