@@ -44,7 +44,7 @@ from idol_lightning.metrics import (
     align_position,
     heading_offset,
 )
-from idol_lightning.metrics.orientation import FIT_YAW_SAMPLES, fitted_yaw_rmse, per_file_summary
+from idol_lightning.metrics.orientation import FIT_YAW_SAMPLES, fitted_yaw_rmse, per_file_summary, tilt_errors
 
 READERS = {"idol": ("idol_lightning.data.idol_reader", "read_idol_root"),
            "broad": ("idol_lightning.data.broad_reader", "read_broad_root")}
@@ -245,6 +245,26 @@ def score_fitted_yaw(trajectories: Sequence[Trajectory], pred_dir: Optional[Path
         members = [f for f in files.values() if key == ALL or f["group"] == key]
         groups[key] = {"files": len(members), **per_file_summary([f["rmse"] for f in members],
                                                                  [f["samples"] for f in members])}
+    return {"files": files, "groups": groups}
+
+
+def score_tilt(trajectories: Sequence[Trajectory], pred_dir: Path,
+               group: Optional[Callable[[TrajectoryMeta], Optional[str]]] = None) -> dict:
+    """Tilt error (rad, :func:`~idol_lightning.metrics.orientation.tilt_errors`) of the predictions in
+    ``pred_dir``: per file the median over its finite steps, per ``group`` (and ``all``) the median of
+    those per-file medians. Returns ``{"files": {name: {"median", "group"}}, "groups": {group:
+    {"files", "median"}}}``; the heading plays no part (neither world frame's north)."""
+    files: dict[str, dict] = {}
+    for traj in trajectories:
+        q, inside = _predicted_orientation(traj, Path(pred_dir))
+        e = tilt_errors(q, traj.q_gt)[inside]
+        files[traj.meta.name] = {"median": float(np.nanmedian(e)),
+                                 "group": None if group is None else group(traj.meta)}
+    names = [ALL] + sorted({f["group"] for f in files.values() if f["group"] is not None})
+    groups = {}
+    for key in names:
+        members = [f["median"] for f in files.values() if key == ALL or f["group"] == key]
+        groups[key] = {"files": len(members), "median": float(np.median(members))}
     return {"files": files, "groups": groups}
 
 

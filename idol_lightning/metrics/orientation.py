@@ -16,7 +16,7 @@ import torch
 from torchmetrics import Metric
 from torchmetrics.utilities import dim_zero_cat
 
-from idol_lightning.geometry import angle_error, from_yaw, quat_conj, quat_mul, yaw_of
+from idol_lightning.geometry import angle_error, from_yaw, quat_conj, quat_mul, quat_rotate, yaw_of
 
 
 def _tensor(x, dtype=torch.float64) -> torch.Tensor:
@@ -143,6 +143,18 @@ def fitted_yaw_rmse(q_est, q_gt, fit: tuple[int, int] = FIT_YAW_SAMPLES) -> floa
                          f"the yaw offset on")
     aligned = align_heading(q_est, q_gt, span & finite)
     return float(orientation_rmse(aligned[finite], q_gt[finite]))
+
+
+def tilt_errors(q_est, q_gt) -> np.ndarray:
+    """Tilt errors (rad, in ``[0, π]``) of ``(N, 4)`` device → world quaternions: the angle between
+    the estimated and the true vertical seen in the device frame, ``∠(R̂ᵀ ẑ, Rᵀ ẑ)``. Independent of
+    the heading, so of either world frame's north; NaN where either is not finite."""
+    q_est, q_gt = np.asarray(q_est, dtype=np.float64), np.asarray(q_gt, dtype=np.float64)
+    up = np.tile([0.0, 0.0, 1.0], (len(q_est), 1))
+    a = np.asarray(quat_rotate(quat_conj(q_est), up))
+    b = np.asarray(quat_rotate(quat_conj(q_gt), up))
+    cos = np.sum(a * b, axis=-1) / (np.linalg.norm(a, axis=-1) * np.linalg.norm(b, axis=-1))
+    return np.arccos(np.clip(cos, -1.0, 1.0))
 
 
 def per_file_summary(rmse, samples) -> dict[str, float]:
