@@ -1,6 +1,7 @@
 """A position table's groups: each group of trajectories (by recording name) rescored with every metric
 of the spec, pooled over the group's steps as the column pools over all of its own; the real-phone
-position spec loads with its carrying-mode groups."""
+position spec loads with its carrying-mode groups; the stationary reference that gives a small room's
+table its scale."""
 from __future__ import annotations
 
 import math
@@ -24,7 +25,8 @@ def _walk(name: str, recording: str, seconds: float = 30.0) -> Trajectory:
     zeros = np.zeros((len(t), 3))
     meta = TrajectoryMeta(name=name, dataset="idol", source=Path(f"{name}.feather"), building=1, split="known",
                           recording=recording)
-    return Trajectory(t=t, acc=zeros, gyr=zeros, mag=zeros, meta=meta, p_gt=p)
+    q = np.tile([1.0, 0.0, 0.0, 0.0], (len(t), 1))
+    return Trajectory(t=t, acc=zeros, gyr=zeros, mag=zeros, meta=meta, p_gt=p, q_gt=q)
 
 
 SPEC = {"name": "t", "title": "T", "columns": [{"label": "known", "building": 1, "split": "known"}],
@@ -67,3 +69,16 @@ def test_the_real_phone_position_spec_groups_every_carrying_mode():
                                         "Texting", "AR", "Phoning")} == {
         "RunningPocket": "Running", "RunningHand": "Running", "FrontPocket": "Pocket", "BackPocket": "Pocket",
         "Swinging": "Swinging", "Texting": "Hand", "AR": "Hand", "Phoning": "Hand"}
+
+
+def test_the_stationary_reference_misses_the_whole_displacement(tmp_path):
+    from idol_lightning.methods.position import StationaryMethod
+
+    traj = _walk("building1/known/0", "A_Nexus5_NoDist_Texting")
+    out = StationaryMethod()(traj)
+    assert np.allclose(out.pos, traj.p_gt[0, :2])
+    write_prediction(prediction_path(tmp_path, traj.meta.name), traj.t, pos=out.pos, q=out.q)
+    summary = score([traj], tmp_path)["summary"]
+    distance = np.linalg.norm(traj.p_gt[:, :2] - traj.p_gt[0, :2], axis=1)
+    assert summary["ate"] == pytest.approx(np.sqrt(np.mean(distance**2)), rel=1e-9)  # the distance from the start
+    assert summary["d_rte"] == pytest.approx(1.0, abs=0.05)  # a metre missed per metre walked (a near-straight path)

@@ -13,6 +13,10 @@ pdr:                     # paper: 0.67 m per detected step, heading from the pho
   stride_m: 0.67         # m
   stride_model: fixed    # fixed | weinberg
   align_s: 10.0          # s of the ground-truth start used to fit the grip offset (walking vs device heading)
+stationary:              # the reference of a small room: the estimate stays at the initial pose (no IMU)
+  _target_: idol_lightning.methods.position.stationary.StationaryMethod
+  orientation:
+    _target_: idol_lightning.methods.orientation.sources.GroundTruthOrientation
 idol_learned:            # IDOL: the position net on OrientNet + EKF orientation (the full system)
   _target_: idol_lightning.methods.position.learned.LearnedPositionMethod
   checkpoint: null

@@ -4,7 +4,9 @@
 # building 1), then run on known/ and unknown/ with the phone's rotation vector (api), the learned
 # orientation (make nexus5's OrientNet + the EKF chosen on the position run's validation trials of
 # train/) and the ground-truth orientation. The room is about 6 × 6 m and a file is one piece of a trial
-# (≤ 2 min): T-RTE's 1-min window covers most of a file; read D-RTE (per metre walked) for drift.
+# (≤ 2 min): T-RTE's 1-min window covers most of a file; read D-RTE (per metre walked) for drift, and
+# every row against `stationary` (the estimate never leaves the start: ATE the subject's distance from it,
+# D-RTE about 1 m per metre).
 #   make nexus5-position   (trains the three runs where they have not completed, then this table)
 #   idol-eval table --spec conf/tables/nexus5_position.yaml --position-runs outputs/nexus5/position \
 #       --orientation-runs outputs/nexus5/orientnet_scratch --out outputs/nexus5/position/table
@@ -13,7 +15,7 @@ title: "Tyrex LG Nexus 5: position error (m) on known/ and unknown/, by carrying
 columns:
   - {label: known, building: 1, split: known}
   - {label: unknown, building: 1, split: unknown}
-methods: [pdr, ronin_resnet_api, ronin_resnet_learned, ronin_resnet_ground_truth,
+methods: [stationary, pdr, ronin_resnet_api, ronin_resnet_learned, ronin_resnet_ground_truth,
           tlio_api, tlio_learned, tlio_ground_truth, idol_api, idol_learned, idol_ground_truth]
 # The carrying mode, from the metadata source (e.g. Jakob_Nexus5_NoDist_FrontPocket); the first match wins,
 # so RunningPocket is Running.
