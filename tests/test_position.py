@@ -11,7 +11,13 @@ from idol_lightning.data.features import world_frame_inputs
 from idol_lightning.data.trajectory import Trajectory, TrajectoryMeta
 from idol_lightning.geometry import from_yaw, quat_conj, quat_mul, quat_rotate
 from idol_lightning.models.position_net import PositionNet, chain_windows, window_starts
-from idol_lightning.modules.position_module import masked_window_mse, trajectory_positions
+from idol_lightning.config_schema import ConfigError
+from idol_lightning.modules.position_module import (
+    PositionModule,
+    masked_local_mse,
+    masked_window_mse,
+    trajectory_positions,
+)
 from idol_lightning.methods.orientation.sources import ApiOrientation, GroundTruthOrientation, LearnedOrientation
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
@@ -106,6 +112,59 @@ def test_window_loss_is_zero_for_the_truth_and_ignores_masked_steps():
     assert masked_window_mse(wrong, p, mask) == 0
     mask[:, 0] = False  # a window whose start is unknown is not scored
     assert masked_window_mse(wrong + 3.0, p, mask) == 0
+
+
+def test_local_loss_is_zero_for_the_truth_and_any_offset_and_ignores_masked_steps():
+    p, _ = _walk(300)
+    p = torch.tensor(p)[None]
+    mask = torch.ones(1, 300, dtype=torch.bool)
+    assert masked_local_mse(p - p[:, :1], p, mask, 50) < 1e-20
+    assert masked_local_mse(p + 7.0, p, mask, 50) < 1e-20  # relative positions: any offset cancels
+    wrong = p.clone()
+    wrong[:, 280:] += 1.0
+    assert masked_local_mse(wrong, p, mask, 50) > 0
+    mask[:, 280:] = False
+    assert masked_local_mse(wrong, p, mask, 50) == 0
+    assert masked_local_mse(wrong, p, mask, 300) == 0  # a window no longer than the horizon
+    with pytest.raises(ValueError, match="horizon"):
+        masked_local_mse(wrong, p, mask, 0)
+
+
+def _wiggle_and_drift(n: int = 2000, stride_hz: float = 0.85):
+    """A straight 20-s walk at 1.2 m/s and two estimates of it (relative to the window start): one with
+    a 30-cm sideways oscillation at the stride frequency, one with a 5-cm/s velocity bias along it."""
+    t = torch.arange(n, dtype=torch.float64) * 0.01
+    p = torch.stack([1.2 * t, torch.zeros_like(t)], -1)[None]
+    wiggle = p + torch.stack([torch.zeros_like(t), 0.3 * torch.sin(2 * math.pi * stride_hz * t)], -1)
+    drift = p + torch.stack([0.05 * t, torch.zeros_like(t)], -1)
+    return p, wiggle, drift, torch.ones(1, n, dtype=torch.bool)
+
+
+def test_the_window_loss_hardly_sees_a_stride_wiggle_the_local_loss_does():
+    """Why IDOL's paths wiggle (docs/position.md): on a 2000-step window the paper's loss weighs a 30-cm
+    stride oscillation at a seventh of a 5-cm/s drift; the displacement over 0.5 s weighs it hundreds of
+    times more than the drift, so the local term is what removes the oscillation."""
+    p, wiggle, drift, mask = _wiggle_and_drift()
+    window = masked_window_mse(wiggle, p, mask) / masked_window_mse(drift, p, mask)
+    local = masked_local_mse(wiggle, p, mask, 50) / masked_local_mse(drift, p, mask, 50)
+    assert window == pytest.approx(0.135, rel=0.05)  # (0.3² / 4) / (0.05² · 20² / 6)
+    assert local > 100
+
+
+def test_training_loss_adds_the_weighted_local_term():
+    torch.manual_seed(0)
+    batch = {"x": torch.randn(2, 120, 6), "dt": torch.full((2, 120), 0.01), "mask": torch.ones(2, 120, dtype=torch.bool)}
+    batch["p"] = torch.cumsum(torch.randn(2, 120, 2) * 0.01, dim=1)
+    net = PositionNet(hidden_size=8, fc_sizes=(8, 8))
+    with torch.no_grad():
+        paper = PositionModule(net=net, test_window=100).training_loss(batch)
+        both = PositionModule(net=net, test_window=100, local_weight=2.0, local_horizon=30).training_loss(batch)
+        rel = net.relative_positions(batch["x"], batch["dt"])
+        expected = masked_window_mse(rel, batch["p"], batch["mask"]) + 2.0 * masked_local_mse(rel, batch["p"], batch["mask"], 30)
+        assert both == pytest.approx(float(expected), rel=1e-5)
+    assert both > paper
+    with pytest.raises(ConfigError, match="local_weight"):
+        PositionModule(net=net, local_weight=-1.0)
 
 
 def test_position_net_shapes_and_whole_trajectory_positions():

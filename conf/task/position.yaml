@@ -9,3 +9,5 @@ optimizer:
   weight_decay: 0.0
 scheduler: null
 test_window: 2000    # samples per chained window at validation and test (paper: the final curriculum length)
+local_weight: 0.0    # λ: weight of the local displacement MSE over local_horizon steps (0: the paper's loss alone)
+local_horizon: 50    # steps (0.5 s at 100 Hz)
