@@ -1,0 +1,64 @@
+"""The sideways oscillation of predicted paths at the stride frequency against the ground truth's.
+
+    python -m idol_lightning.cli.wiggle --data data/sim-mini-seed0 --building 1 --splits known unknown \\
+        --pred idol=outputs/position/mini/idol/b1/predictions [--pred NAME=DIR ...] [--names building1/train/4]
+
+Prints a markdown table (cm): per trajectory and method, the band amplitude of the path's lateral
+offset from its own smoothed course in the stride band and in the step band, and of the lateral and
+forward position error (:mod:`idol_lightning.evaluation.wiggle`), then the pooled rows. Exit status
+2 for bad arguments or files.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Sequence
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m idol_lightning.cli.wiggle", description=(
+        "Band amplitudes (cm) of the sideways oscillation of ground-truth and predicted paths at the "
+        "stride and step frequencies."))
+    parser.add_argument("--data", type=Path, required=True, help="dataset root (IDOL layout)")
+    parser.add_argument("--building", type=int, action="append", required=True, help="building number (repeatable)")
+    parser.add_argument("--splits", nargs="+", default=["known", "unknown"], help="folders (default known unknown)")
+    parser.add_argument("--pred", action="append", default=[], metavar="NAME=DIR",
+                        help="a method's prediction folder (repeatable)")
+    parser.add_argument("--names", nargs="+", default=None, help="only these trajectories (e.g. building1/train/4)")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from idol_lightning.data.idol_reader import read_idol_root
+    from idol_lightning.data.validation import DataError
+    from idol_lightning.evaluation.wiggle import wiggle_markdown, wiggle_table
+
+    args = build_parser().parse_args(argv)
+    try:
+        pred_dirs = {}
+        for item in args.pred:
+            name, sep, folder = item.partition("=")
+            if not sep or not name or not folder:
+                raise ValueError(f"--pred {item!r}: expected NAME=DIR")
+            if not Path(folder).is_dir():
+                raise FileNotFoundError(f"{folder}: prediction folder not found")
+            pred_dirs[name] = Path(folder)
+        trajectories = read_idol_root(args.data, buildings=args.building, splits=args.splits)
+        if args.names:
+            unknown = sorted(set(args.names) - {t.meta.name for t in trajectories})
+            if unknown:
+                raise ValueError(f"{args.data}: no trajectory named {', '.join(unknown)}")
+            trajectories = [t for t in trajectories if t.meta.name in set(args.names)]
+        if not trajectories:
+            raise ValueError(f"{args.data}: no trajectory in buildings {args.building}, splits {args.splits}")
+        table = wiggle_table(trajectories, pred_dirs)
+    except (FileNotFoundError, ValueError, DataError) as err:
+        print(f"wiggle: {err}", file=sys.stderr)
+        return 2
+    print(wiggle_markdown(table), end="")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
