@@ -61,3 +61,13 @@ def test_non_finite_paths_are_refused():
     p[5, 0] = np.nan
     with pytest.raises(ValueError, match="non-finite"):
         path_offsets(p, RATE)
+
+
+def test_the_cli_refuses_bad_arguments_with_one_line(tmp_path, capsys):
+    from idol_lightning.cli.wiggle import main
+
+    assert main(["--data", str(tmp_path), "--building", "1", "--pred", f"idol={tmp_path / 'none'}"]) == 2
+    assert main(["--data", str(tmp_path), "--building", "1", "--pred", "idol"]) == 2
+    assert main(["--data", str(tmp_path), "--building", "1", "--ckpt", f"idol={tmp_path}/x.ckpt"]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 3 and all(line.startswith("wiggle: ") for line in lines)

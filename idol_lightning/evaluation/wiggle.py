@@ -24,7 +24,15 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from idol_lightning.data.trajectory import Trajectory
-from idol_lightning.evaluation.predictions import prediction_path, read_prediction, resample_prediction
+from idol_lightning.evaluation.predictions import (
+    prediction_path,
+    read_prediction,
+    resample_prediction,
+    write_prediction,
+)
+from idol_lightning.evaluation.scorer import score
+from idol_lightning.methods.orientation.sources import ApiOrientation, GroundTruthOrientation
+from idol_lightning.methods.position.learned import LearnedPositionMethod
 from idol_lightning.metrics.wiggle import (
     SEGMENT_S,
     band_amplitude,
@@ -36,6 +44,7 @@ from idol_lightning.metrics.wiggle import (
 )
 
 GROUND_TRUTH = "ground_truth"
+ORIENTATIONS = {"ground_truth": GroundTruthOrientation, "api": ApiOrientation}
 BAND_HALF_WIDTH = 0.2  # the bands are [0.8, 1.2] × the stride and step frequencies
 KEYS = ("lateral_stride", "lateral_step", "error_lateral_stride", "error_lateral_step", "error_forward_step")
 
@@ -93,6 +102,19 @@ def wiggle_table(trajectories: Sequence[Trajectory], pred_dirs: Mapping[str, Pat
     for m in methods:
         table["all"][m]["stride_hz"] = float(np.nanmean([table[n][m]["stride_hz"] for n in table if n != "all"]))
     return table
+
+
+def predict_folder(checkpoint: Path, trajectories: Sequence[Trajectory], out: Path,
+                   orientation: str = "ground_truth", test_window: int | None = None) -> dict:
+    """Write a position checkpoint's predictions of ``trajectories`` to ``out`` (one file each) with
+    the orientation source ``orientation`` (``ground_truth`` or ``api``: the phone's, aligned on the
+    first 5 s) and return their scores (:func:`~idol_lightning.evaluation.scorer.score`)."""
+    if orientation not in ORIENTATIONS:
+        raise ValueError(f"orientation must be one of {sorted(ORIENTATIONS)}, got {orientation!r}")
+    method = LearnedPositionMethod(str(checkpoint), ORIENTATIONS[orientation](), test_window=test_window)
+    for traj in trajectories:
+        write_prediction(prediction_path(out, traj.meta.name), traj.t, pos=method(traj).pos)
+    return score(trajectories, out)
 
 
 def wiggle_markdown(table: Mapping[str, Mapping[str, Mapping[str, float]]]) -> str:
