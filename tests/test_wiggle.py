@@ -54,6 +54,9 @@ def test_a_wiggling_estimate_shows_its_own_amplitude_and_its_error():
     assert out["smooth"]["lateral_stride"] < 0.003  # a path without the sway: its error is the sway
     assert out["smooth"]["error_lateral_stride"] == pytest.approx(0.03, rel=0.1)
     assert out["est"]["stride_hz"] == pytest.approx(STRIDE_HZ, abs=0.05)
+    assert out["est"]["gain_stride"] == pytest.approx(11.0, rel=0.05)  # (0.03 + 0.30) / 0.03, in phase
+    assert abs(out["est"]["phase_stride_deg"]) < 5
+    assert out[GROUND_TRUTH]["gain_stride"] == pytest.approx(1.0, rel=1e-6)
 
 
 def test_non_finite_paths_are_refused():

@@ -10,6 +10,9 @@ For each trajectory and each method's prediction file (the format of
 - ``error_lateral_stride`` / ``error_lateral_step``: the band amplitude of the lateral component of
   the position error (estimate − ground truth, along the ground truth's course); ``error_forward_step``
   the forward component in the step band (the surge);
+- ``gain_stride`` and ``phase_stride_deg``: how the path's lateral offset follows the ground truth's
+  in the stride band (:func:`~idol_lightning.metrics.wiggle.band_transfer`: 1 and 0° for a path that
+  reproduces the true sway, 0 for one without it);
 - ``stride_hz``: the stride frequency used.
 
 The ground truth is reported as the method ``ground_truth`` (its error is 0). Band amplitudes are
@@ -36,6 +39,7 @@ from idol_lightning.methods.position.learned import LearnedPositionMethod
 from idol_lightning.metrics.wiggle import (
     SEGMENT_S,
     band_amplitude,
+    band_transfer,
     path_offsets,
     project_error,
     step_frequency,
@@ -80,6 +84,8 @@ def trajectory_wiggle(traj: Trajectory, estimates: Mapping[str, np.ndarray], ban
         out[name] = {"lateral_stride": amp(own.lateral, "stride"), "lateral_step": amp(own.lateral, "step"),
                      "error_lateral_stride": amp(e_lat, "stride"), "error_lateral_step": amp(e_lat, "step"),
                      "error_forward_step": amp(e_fwd, "step"), "stride_hz": stride_hz}
+        h = band_transfer(gt.lateral, own.lateral, walking, rate, bands["stride"], segment_s)
+        out[name].update(gain_stride=abs(h), phase_stride_deg=float(np.degrees(np.angle(h))))
     return out
 
 
@@ -99,8 +105,9 @@ def wiggle_table(trajectories: Sequence[Trajectory], pred_dirs: Mapping[str, Pat
     methods = [GROUND_TRUTH, *pred_dirs]
     table["all"] = {m: {k: float(np.sqrt(np.nanmean([row[m][k] ** 2 for row in table.values()]))) for k in KEYS}
                     for m in methods}
-    for m in methods:
-        table["all"][m]["stride_hz"] = float(np.nanmean([table[n][m]["stride_hz"] for n in table if n != "all"]))
+    for m in methods:  # gain, phase and frequency: the mean over trajectories
+        for k in ("stride_hz", "gain_stride", "phase_stride_deg"):
+            table["all"][m][k] = float(np.nanmean([table[n][m][k] for n in table if n != "all"]))
     return table
 
 
@@ -120,10 +127,12 @@ def predict_folder(checkpoint: Path, trajectories: Sequence[Trajectory], out: Pa
 def wiggle_markdown(table: Mapping[str, Mapping[str, Mapping[str, float]]]) -> str:
     """A markdown table, amplitudes in cm, one row per trajectory and method."""
     head = ("| trajectory | method | stride Hz | lateral, stride band | lateral, step band "
-            "| lateral error, stride band | lateral error, step band | forward error, step band |")
-    lines = [head, "|---|---|---:|---:|---:|---:|---:|---:|"]
+            "| lateral error, stride band | lateral error, step band | forward error, step band "
+            "| gain, phase on the true sway |")
+    lines = [head, "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
     for name, methods in table.items():
         for method, v in methods.items():
             cells = " | ".join(f"{100 * v[k]:.1f}" for k in KEYS)
-            lines.append(f"| {name} | {method} | {v['stride_hz']:.2f} | {cells} |")
+            lines.append(f"| {name} | {method} | {v['stride_hz']:.2f} | {cells} "
+                         f"| {v['gain_stride']:.1f}, {v['phase_stride_deg']:.0f}° |")
     return "\n".join(lines) + "\n"

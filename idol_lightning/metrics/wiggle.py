@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
-from scipy.signal import welch
+from scipy.signal import csd, welch
 
 SMOOTH_S = 1.0  # s, σ of the Gaussian that gives the course of a path
 SEGMENT_S = 10.24  # s, Welch segment (0.1 Hz resolution at 100 Hz)
@@ -97,6 +97,23 @@ def welch_psd(x: np.ndarray, mask: np.ndarray, rate_hz: float,
         total += k * psd
         count += k
     return f, total / max(count, 1), count
+
+
+def band_transfer(x: np.ndarray, y: np.ndarray, mask: np.ndarray, rate_hz: float, band: tuple[float, float],
+                  segment_s: float = SEGMENT_S) -> complex:
+    """``Σ_band S_xy / Σ_band S_xx`` (complex): how ``y`` follows ``x`` in ``band`` (Hz) over the runs of
+    ``mask`` (Welch cross-spectrum, as :func:`welch_psd`): ``|H|`` its gain, ``angle(H)`` the phase of
+    ``y`` after ``x``. NaN when no run is one segment long or ``x`` has no power there."""
+    nperseg = int(round(segment_s * rate_hz))
+    sxy, sxx, f = 0j, 0.0, None
+    for a, b in runs(mask, nperseg):
+        kw = dict(fs=rate_hz, window="hann", nperseg=nperseg, noverlap=nperseg // 2, detrend="linear")
+        f, cross = csd(x[a:b], y[a:b], **kw)
+        _, auto = welch(x[a:b], **kw)
+        inside = (f >= band[0]) & (f <= band[1])
+        sxy += cross[inside].sum() * (b - a)
+        sxx += auto[inside].sum() * (b - a)
+    return complex(sxy / sxx) if sxx > 0 else complex(np.nan, np.nan)
 
 
 def band_amplitude(f: np.ndarray, psd: np.ndarray, band: tuple[float, float]) -> float:
