@@ -9,5 +9,8 @@ optimizer:
   weight_decay: 0.0
 scheduler: null
 test_window: 2000    # samples per chained window at validation and test (paper: the final curriculum length)
-local_weight: 0.0    # λ: weight of the local displacement MSE over local_horizon steps (0: the paper's loss alone)
-local_horizon: 50    # steps (0.5 s at 100 Hz)
+# The local displacement term: + λ·MSE(x_{t+h} − x_t, x̂_{t+h} − x̂_t). Without it (local_weight: 0, the paper's
+# loss alone) the net's velocity keeps a sideways oscillation at the stride frequency, 30 cm on mini building 1
+# against the ground truth's 3 cm (docs/position.md, "Why IDOL's paths wiggle"); λ and h chosen on validation.
+local_weight: 10.0   # λ (0: the paper's loss alone)
+local_horizon: 50    # h, steps (0.5 s at 100 Hz: about half a stride)
