@@ -12,5 +12,5 @@ test_window: 2000    # samples per chained window at validation and test (paper:
 # The local displacement term: + λ·MSE(x_{t+h} − x_t, x̂_{t+h} − x̂_t). Without it (local_weight: 0, the paper's
 # loss alone) the net's velocity keeps a sideways oscillation at the stride frequency, 30 cm on mini building 1
 # against the ground truth's 3 cm (docs/position.md, "Why IDOL's paths wiggle"); λ and h chosen on validation.
-local_weight: 10.0   # λ (0: the paper's loss alone)
+local_weight: 30.0   # λ (0: the paper's loss alone)
 local_horizon: 50    # h, steps (0.5 s at 100 Hz: about half a stride)
