@@ -109,7 +109,7 @@ class PositionModule(PositionTaskModule):
         (:func:`masked_local_mse`) when ``local_weight`` λ > 0."""
         rel_hat = self.net.relative_positions(batch["x"], batch["dt"])
         loss = masked_window_mse(rel_hat, batch["p"], batch["mask"])
-        weight = self.hparams.get("local_weight", 0.0)
+        weight = self.hparams.local_weight
         if weight > 0:
             loss = loss + weight * masked_local_mse(rel_hat, batch["p"], batch["mask"], self.hparams.local_horizon)
         return loss
