@@ -231,7 +231,8 @@ def cells_markdown(cells: Sequence[Mapping[str, Any]], root: Path) -> list[str]:
     total = sum(c["training_s"] or 0.0 for c in cells)
     lines = ["## Training cells", "",
              f"{len(done)} of {len(cells)} cells completed; training time so far {total / 3600:.2f} h "
-             "(one torch thread per cell; the sum over cells, whatever ran side by side).", "",
+             "(the wall time of fitting, summed over cells whatever ran side by side; one torch thread per cell, "
+             "and on a shared machine it includes time spent waiting for a core).", "",
              "| cell | status | epochs | training time (min) | status written (UTC) | note |",
              "|---|---|---:|---:|---|---|"]
     for c in cells:
