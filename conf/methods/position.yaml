@@ -34,6 +34,18 @@ idol_ground_truth:       # the same position net on the ground-truth orientation
   checkpoint: null
   orientation: &ground_truth
     _target_: idol_lightning.methods.orientation.sources.GroundTruthOrientation
+pdr_learned:             # PDR with the heading of the learned orientation (real-phone table)
+  _target_: idol_lightning.methods.position.pdr.PdrMethod
+  orientation: *learned
+  stride_m: 0.67
+  stride_model: fixed
+  align_s: 10.0
+pdr_ground_truth:        # PDR with the ground-truth heading: its step counting and stride alone
+  _target_: idol_lightning.methods.position.pdr.PdrMethod
+  orientation: *ground_truth
+  stride_m: 0.67
+  stride_model: fixed
+  align_s: 10.0
 idol_joint:              # IDOL fine-tuned end to end (+experiment=idol_joint): its own OrientNet + EKF and position net
   _target_: idol_lightning.methods.position.joint.JointMethod
   runs: idol_joint       # its runs: outputs/position/PRESET/idol_joint/<building> (docs/position.md, joint fine-tuning)

@@ -15,7 +15,7 @@ title: "Tyrex LG Nexus 5: position error (m) on known/ and unknown/, by carrying
 columns:
   - {label: known, building: 1, split: known}
   - {label: unknown, building: 1, split: unknown}
-methods: [stationary, pdr, ronin_resnet_api, ronin_resnet_learned, ronin_resnet_ground_truth,
+methods: [stationary, pdr, pdr_learned, pdr_ground_truth, ronin_resnet_api, ronin_resnet_learned, ronin_resnet_ground_truth,
           tlio_api, tlio_learned, tlio_ground_truth, idol_api, idol_learned, idol_ground_truth]
 # The carrying mode, from the metadata source (e.g. Jakob_Nexus5_NoDist_FrontPocket); the first match wins,
 # so RunningPocket is Running.

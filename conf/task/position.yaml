@@ -10,7 +10,9 @@ optimizer:
 scheduler: null
 test_window: 2000    # samples per chained window at validation and test (paper: the final curriculum length)
 # The local displacement term: + λ·MSE(x_{t+h} − x_t, x̂_{t+h} − x̂_t). Without it (local_weight: 0, the paper's
-# loss alone) the net's velocity keeps a sideways oscillation at the stride frequency, 30 cm on mini building 1
-# against the ground truth's 3 cm (docs/position.md, "Why IDOL's paths wiggle"); λ and h chosen on validation.
-local_weight: 30.0   # λ (0: the paper's loss alone)
+# loss alone, the default) the net's velocity keeps a sideways oscillation at the stride frequency, 30 cm on mini
+# building 1 against the ground truth's 3 cm; λ = 30 (chosen on validation) removes it and lowers D-RTE, but its
+# ATE is mixed (worse on unknown subjects and on the Nexus 5 recordings), so the default stays the paper's loss
+# (docs/position.md, "Why IDOL's paths wiggle").
+local_weight: 0.0    # λ (0: the paper's loss alone; 30 removes the wiggle)
 local_horizon: 50    # h, steps (0.5 s at 100 Hz: about half a stride)
