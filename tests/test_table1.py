@@ -72,6 +72,7 @@ def table(sweeps):
     return out
 
 
+@pytest.mark.slow  # 39-55 s: the whole Table 1 again through the CLI (the EKF choice grid per building)
 def test_table1_spec_through_idol_eval_table_gives_the_same_markdown(sweeps, table, tmp_path):
     """``idol-eval table --spec conf/tables/table1.yaml`` as typed (from the repository) on the tiny
     runs writes the same tables as ``idol-eval table1`` (the ``table`` fixture) and prints them;
@@ -162,6 +163,7 @@ def test_cross_building_table(table):
     assert list(rows)[:len(LEARNED) * len(BUILDINGS)] == [f"{m}, trained in {b}" for m in LEARNED for b in BUILDINGS]
 
 
+@pytest.mark.slow  # 35-40 s: a Table 1 with the opt-in Σ-model row (fits the Σ model per building)
 def test_an_opt_in_method_runs_only_when_named(sweeps, tmp_path):
     """``orientnet_ekf_sigma_model`` (``opt_in: true``) is not a row of ``methods: all`` (the ``table``
     fixture) but runs when named with ``--methods``: the same EKF choice, on the re-predicted Σ fitted first."""
