@@ -17,26 +17,16 @@ CONFIG_DIR = PROJECT_ROOT / "conf"
 
 
 def register_resolvers() -> None:
-    """Register ``${idol.project_root:}``, ``${idol.phones_suffix:...}``, ``${idol.field_suffix:...}``, ``${idol.api_suffix:...}`` and ``${idol.run_tags:...}``
+    """Register ``${idol.project_root:}``, the simulated root's suffixes (``${idol.phones_suffix:...}``, ``field``,
+    ``api``, ``site``, ``north``, ``carry``), ``${idol.required:...}`` and ``${idol.run_tags:...}``
     (W&B tags, :func:`idol_lightning.loggers.run_tags`) with OmegaConf (idempotent)."""
-    if not OmegaConf.has_resolver("idol.project_root"):
-        OmegaConf.register_new_resolver("idol.project_root", lambda: str(PROJECT_ROOT))
-    if not OmegaConf.has_resolver("idol.phones_suffix"):
-        OmegaConf.register_new_resolver("idol.phones_suffix", phones_suffix)
-    if not OmegaConf.has_resolver("idol.field_suffix"):
-        OmegaConf.register_new_resolver("idol.field_suffix", field_suffix)
-    if not OmegaConf.has_resolver("idol.api_suffix"):
-        OmegaConf.register_new_resolver("idol.api_suffix", api_suffix)
-    if not OmegaConf.has_resolver("idol.site_suffix"):
-        OmegaConf.register_new_resolver("idol.site_suffix", site_suffix)
-    if not OmegaConf.has_resolver("idol.north_suffix"):
-        OmegaConf.register_new_resolver("idol.north_suffix", north_suffix)
-    if not OmegaConf.has_resolver("idol.carry_suffix"):
-        OmegaConf.register_new_resolver("idol.carry_suffix", carry_suffix)
-    if not OmegaConf.has_resolver("idol.required"):
-        OmegaConf.register_new_resolver("idol.required", required)
-    if not OmegaConf.has_resolver("idol.run_tags"):
-        OmegaConf.register_new_resolver("idol.run_tags", _run_tags)
+    resolvers = {"idol.project_root": lambda: str(PROJECT_ROOT), "idol.phones_suffix": phones_suffix,
+                 "idol.field_suffix": field_suffix, "idol.api_suffix": api_suffix, "idol.site_suffix": site_suffix,
+                 "idol.north_suffix": north_suffix, "idol.carry_suffix": carry_suffix, "idol.required": required,
+                 "idol.run_tags": _run_tags}
+    for name, resolver in resolvers.items():
+        if not OmegaConf.has_resolver(name):
+            OmegaConf.register_new_resolver(name, resolver)
 
 
 def phones_suffix(phones: str) -> str:
