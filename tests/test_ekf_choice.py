@@ -190,3 +190,38 @@ def test_the_config_row_is_the_chosen_method_right_after_the_papers_filter(check
         for key in ("q_scale", "r_scale"):
             assert set(methods[ablation].grid[key]) <= set(chosen.grid[key]), (ablation, key)
     assert methods["orientnet_ekf_bias"].gyro_bias in chosen.variants.values()
+
+
+def test_the_accelerometer_variant_removes_a_network_tilt_error(checkpoint, monkeypatch):
+    """A network whose tilt is 8° off (about the world x axis) at every step: the variants with the
+    accelerometer tilt update (exact gravity in these trajectories) win the search and remove most of
+    the error; the filters without it keep it."""
+    fake = fake_network(False)
+    tilt = G.from_rotvec(np.array([np.radians(8.0), 0.0, 0.0]))
+
+    def orientnet(traj, calibration=None):
+        q, cov = fake(traj)
+        return G.quat_mul(tilt[None], q), cov
+
+    monkeypatch.setattr(om.orientnet_predictor(checkpoint), "orientnet", orientnet)
+    accel = {"bias_accel": {**BIAS, "accel_sigma": 0.5, "accel_gate": 1.0}}
+    method = om.OrientNetEkfChoiceMethod(checkpoint, variants={**VARIANTS, **accel}, tune=GRID, calibrate_sigma=False)
+    info = method.tune_on(validation(GYRO_BIAS))
+    best = {name: v["rmse"] for name, v in info["variants"].items()}
+    assert info["variant"] == "bias_accel" and best["bias_accel"] < 0.5 * best["bias"], best
+    assert min(best["paper"], best["gate999"], best["bias"]) > np.radians(6.0), best
+    assert info["variants"]["bias_accel"]["filter"] == (
+        "bias state, no gate, accelerometer tilt σ 0.5 m/s² within 1 m/s² of g")
+    with pytest.raises(ValueError, match=r"variants.a has unknown keys \['accel'\]"):
+        om.OrientNetEkfChoiceMethod(checkpoint, variants={"a": {"accel": 1.0}}, tune=GRID)
+
+
+def test_the_accelerometer_row_is_opt_in_and_every_variant_has_the_update(checkpoint):
+    with initialize_config_dir(version_base="1.3", config_dir=CONFIG_DIR):
+        cfg = compose(config_name="train", overrides=["+methods=orientation"]).methods
+    assert cfg.orientnet_ekf_chosen_accel.opt_in
+    methods = {m.name: m for m in om.instantiate_methods(cfg, checkpoint)}
+    accel = methods["orientnet_ekf_chosen_accel"]
+    assert isinstance(accel, om.OrientNetEkfChoiceMethod) and len(accel.variants) == 6
+    assert {v["accel_sigma"] for v in accel.variants.values()} == {0.5, 2.0, 8.0}
+    assert accel.grid == methods["orientnet_ekf_chosen"].grid

@@ -184,3 +184,58 @@ def test_gradients_of_the_torch_filter_are_finite_and_correct():
     loss = sum(out.square().sum() for out in states(*inputs))
     grads = torch.autograd.grad(loss, inputs)
     assert all(torch.isfinite(gr).all() and gr.abs().sum() > 0 for gr in grads)
+
+
+def _tilt_and_heading(q, q_true):
+    """Per step: the angle between predicted and true vertical (rad), and the rotation about the world
+    vertical of the error ``R·R_trueᵀ`` (rad; the whole error where the tilt is right)."""
+    R, R_true = G.to_rotmat(q), G.to_rotmat(q_true)
+    tilt = np.arccos(np.clip(np.einsum("ni,ni->n", R[:, 2, :], R_true[:, 2, :]), -1.0, 1.0))
+    E = R @ R_true.transpose(0, 2, 1)
+    return tilt, np.arctan2(E[:, 1, 0], E[:, 0, 0])
+
+
+def test_the_accelerometer_update_removes_a_tilt_error_and_leaves_the_heading():
+    """A still device, OrientNet 10° off in tilt and 0.3 rad off in heading at every step (its Σ:
+    0.3 rad): the accelerometer (σ 0.2 m/s², about 0.02 rad of tilt) pulls the tilt to within
+    10°·0.02²/(0.02² + 0.3²) ≈ 0.05° of the truth, the heading stays OrientNet's."""
+    n = 1500
+    q_true = np.broadcast_to(G.from_rotvec(np.array([0.3, -0.2, 1.0])), (n, 4)).copy()
+    error = G.from_rotvec(np.array([0.0, 0.0, 0.3])), G.from_rotvec(np.array([np.radians(10.0), 0.0, 0.0]))
+    meas = G.quat_mul(G.quat_mul(*error)[None], q_true)  # world frame: 0.3 rad of yaw after 10° about x
+    meas_R = np.broadcast_to((0.3**2) * np.eye(3), (n, 3, 3))
+    acc = G.to_rotmat(q_true)[:, 2, :] * 9.80665  # gravity's specific force in the device frame
+    args = (np.zeros((1, n, 3)), np.full((1, n), DT), meas[None], meas_R[None])
+    plain = GyroBiasEKF(q_scale=1e-6, bias_walk=0.0, bias_sigma=0.0)(*args)[0][0]
+    tilted = GyroBiasEKF(q_scale=1e-6, bias_walk=0.0, bias_sigma=0.0, accel_sigma=0.2)(*args, acc=acc[None])[0][0]
+    tilt_plain, _ = _tilt_and_heading(plain, q_true)
+    tilt, heading = _tilt_and_heading(tilted, q_true)
+    assert np.degrees(tilt_plain[-100:]).min() > 9.0
+    assert np.degrees(tilt[-100:]).max() < 0.2
+    np.testing.assert_allclose(heading[-100:], 0.3, atol=0.01)
+
+
+def test_the_accelerometer_gate_skips_accelerating_and_clipped_steps():
+    """Steps whose ‖a‖ is far from g (a shake, or an axis clipped at 2 g) change nothing; an
+    infinite σ switches the update off for that sequence of the batch."""
+    n = 400
+    rng = np.random.default_rng(3)
+    q_true = np.broadcast_to(G.from_rotvec(np.array([0.5, 0.1, -0.4])), (n, 4)).copy()
+    meas, meas_R = _measurements(q_true, 0.1, rng)
+    acc = G.to_rotmat(q_true)[:, 2, :] * 9.80665 * 2.5  # every step 2.5 g: rejected
+    args = (np.zeros((2, n, 3)), np.full((2, n), DT), np.stack([meas] * 2), np.stack([meas_R] * 2))
+    plain = GyroBiasEKF()(*args)[0]
+    gated = GyroBiasEKF(accel_sigma=[0.5, np.inf], accel_gate=1.0)(*args, acc=np.stack([acc] * 2))[0]
+    np.testing.assert_allclose(gated, plain, atol=1e-12)
+    ungated = GyroBiasEKF(accel_sigma=[0.5, np.inf], accel_gate=np.inf)(*args, acc=np.stack([acc] * 2))[0]
+    assert np.abs(ungated[0] - plain[0]).max() > 1e-3  # the first sequence now uses the (wrong) reading
+    np.testing.assert_allclose(ungated[1], plain[1], atol=1e-12)  # σ = inf: no update
+
+
+def test_the_accelerometer_update_needs_acc():
+    ekf = GyroBiasEKF(accel_sigma=1.0)
+    with pytest.raises(ValueError, match="accel_sigma is set, so acc must be"):
+        ekf(np.zeros((1, 5, 3)), np.full((1, 5), DT), np.tile([1.0, 0, 0, 0], (1, 5, 1)),
+            np.broadcast_to(np.eye(3), (1, 5, 3, 3)))
+    with pytest.raises(ValueError, match="accel_sigma"):
+        GyroBiasEKF(accel_sigma=-1.0)

@@ -125,6 +125,23 @@ orientnet_ekf_sigma_model:
   _target_: idol_lightning.methods.orientation.OrientNetEkfSigmaModelMethod
   ridge: 1.0e-3          # L2 penalty on the standardised features' weights
   opt_in: true
+# Beyond the paper: Table 1's EKF choice with the accelerometer as a second measurement, of the tilt only
+# (filters/gyro_bias_ekf.py, "Accelerometer tilt update"): at steps whose |‖a‖ − g| ≤ accel_gate (m/s²) the
+# specific force is read as gravity in the device frame with σ accel_sigma (m/s² per axis), so the tilt comes
+# from the accelerometer, as in the phone's own fusion, and the heading from OrientNet. Variants and grid as
+# orientnet_ekf_chosen's, every filter with the update at three σ (0.5, 2, 8 m/s²: firm to loose; a walking
+# subject's hand moves at about 1–3 m/s²), the choice again on the validation trajectories. Opt-in (name it:
+# idol-eval table --methods ...,orientnet_ekf_chosen_accel), not in Table 1's `methods: all`.
+orientnet_ekf_chosen_accel:
+  <<: *orientnet_ekf_chosen
+  variants:
+    gate99_accel05:       {bias_walk: 0.0, bias_sigma: 0.0, gate: 11.34, accel_sigma: 0.5, accel_gate: 1.0}
+    gate99_accel2:        {bias_walk: 0.0, bias_sigma: 0.0, gate: 11.34, accel_sigma: 2.0, accel_gate: 1.0}
+    gate99_accel8:        {bias_walk: 0.0, bias_sigma: 0.0, gate: 11.34, accel_sigma: 8.0, accel_gate: 1.0}
+    bias_gate99_accel05:  {bias_walk: 1.0e-10, bias_sigma: 0.02, gate: 11.34, accel_sigma: 0.5, accel_gate: 1.0}
+    bias_gate99_accel2:   {bias_walk: 1.0e-10, bias_sigma: 0.02, gate: 11.34, accel_sigma: 2.0, accel_gate: 1.0}
+    bias_gate99_accel8:   {bias_walk: 1.0e-10, bias_sigma: 0.02, gate: 11.34, accel_sigma: 8.0, accel_gate: 1.0}
+  opt_in: true
 # Beyond the paper: a deep ensemble of OrientNets, the column's network and the run of the same building
 # under each folder of ensemble_runs beside the table's OrientNet runs (the same experiment with another
 # seed, e.g. outputs/table1/paper/orientnet_seed1 beside outputs/table1/paper/orientnet). The measurement

@@ -33,6 +33,21 @@ gate above. The inflation, not a weight on the update, is what is smoothed: the 
 Kalman update with a (larger) ``R_k``, so ``P`` stays consistent with the gain that was used, and an
 outlier still moves the state by a bounded amount rather than by zero or by all of it.
 
+Accelerometer tilt update (``accel_sigma``, optional; beyond the paper and the OrientNet EKF): at a
+step whose specific force ``a_k`` (m/s², device frame) has a norm within ``accel_gate`` of ``g`` (the
+device is not accelerating much, and no axis is clipped: a clipped axis alone is ≥ 2 g), a second
+update takes ``a_k`` as a measurement of gravity in the device frame::
+
+    h = Rᵀ·[0, 0, g]  (R = R(x), device → world, z up),   H = [[h]×, 0],   R_a = accel_sigma²·I₃
+    [δθ, δb] = K (a_k − h),   K = P Hᵀ (H P Hᵀ + R_a)⁻¹,   P ← (I − K H) P
+
+(``h(x ⊞ δθ) ≈ h + [h]× δθ`` for the right perturbation ``x ⊞ δθ``). ``H`` is blind to a rotation
+about the vertical, so the update corrects the tilt and leaves the heading to OrientNet; the phone's
+own fusion and every classical filter take their tilt from the accelerometer in this way, where
+OrientNet's tilt comes from a network (7–10° on a real phone against the rotation vector's 1.8°,
+docs/real_phones.md). ``accel_sigma`` is a per-axis σ, m/s², that covers the body's own acceleration
+at the accepted steps (treated as white noise: at 100 Hz a σ of a few m/s² still pulls firmly). The update is in :class:`GyroBiasEKF` only (evaluation); :class:`DifferentiableGyroBiasEKF` has none.
+
 At ``k = 0`` the prior ``(q_0 measured, b = 0)``, ``P0 = diag(init_sigma²·I₃, bias_sigma²·I₃)`` is
 updated with measurement 0. With ``bias_sigma = bias_walk = 0`` the bias stays exactly 0: the
 filter without a bias state (the paper's EKF with the covariance transported by the gyro increment),
@@ -54,6 +69,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from idol_lightning.data.idol_layout import STANDARD_GRAVITY
 from idol_lightning.filters.orientation_ekf import _fast_path_applies, _quat_exp, _rotmat
 from idol_lightning.geometry import boxminus, boxplus, from_rotvec, normalize, quat_mul, to_rotmat
 
@@ -127,11 +143,17 @@ class GyroBiasEKF:
             or None for the plain Gaussian update (``inf`` for one sequence of the batch: no gate there).
         gate_softness: ``τ`` of the smooth gate (see the module doc; dimensionless, relative to the
             gate); 0 is the kinked ``max(d²/g, 1)``.
+        accel_sigma: σ of the accelerometer tilt update per axis, m/s² (see the module doc), or None
+            for no such update (``inf`` for one sequence of the batch: none there); with it,
+            :meth:`__call__` needs ``acc``.
+        accel_gate: the update is made only where ``|‖a_k‖ − g| ≤ accel_gate`` (m/s²; ``inf``: always).
+        gravity: ``g``, m/s².
     """
 
     def __init__(self, q_scale: Setting = 1e-7, bias_walk: Setting = 1e-10, bias_sigma: Setting = 0.02,
                  r_scale: Setting = 1.0, init_sigma: Setting = 1.0, gate: Optional[Setting] = None,
-                 gate_softness: Setting = 0.0) -> None:
+                 gate_softness: Setting = 0.0, accel_sigma: Optional[Setting] = None, accel_gate: Setting = 1.0,
+                 gravity: float = STANDARD_GRAVITY) -> None:
         self.q_scale = _setting("q_scale", q_scale, positive=False)
         self.bias_walk = _setting("bias_walk", bias_walk, positive=False)
         self.bias_sigma = _setting("bias_sigma", bias_sigma, positive=False)
@@ -139,20 +161,27 @@ class GyroBiasEKF:
         self.init_sigma = _setting("init_sigma", init_sigma, positive=True)
         self.gate = None if gate is None else _setting("gate", gate, positive=True, infinite=True)
         self.gate_softness = _setting("gate_softness", gate_softness, positive=False)
+        self.accel_sigma = None if accel_sigma is None else _setting("accel_sigma", accel_sigma, positive=True,
+                                                                     infinite=True)
+        self.accel_gate = _setting("accel_gate", accel_gate, positive=False, infinite=True)
+        self.gravity = float(_setting("gravity", gravity, positive=True))
 
     def __repr__(self) -> str:
         shown = ", ".join(f"{k}={_shown(getattr(self, k))}"
                           for k in ("q_scale", "bias_walk", "bias_sigma", "r_scale", "init_sigma", "gate",
-                                    "gate_softness"))
+                                    "gate_softness", "accel_sigma", "accel_gate"))
         return f"GyroBiasEKF({shown})"
 
     def __call__(self, gyr: np.ndarray, dt: np.ndarray, meas_q: np.ndarray, meas_R: np.ndarray,
-                 update_mask: Optional[np.ndarray] = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                 update_mask: Optional[np.ndarray] = None, acc: Optional[np.ndarray] = None
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Filter ``B`` sequences of ``N`` steps.
 
         ``gyr (B, N, 3)`` rad/s (``gyr[:, k]`` propagates ``k−1 → k``), ``dt (B, N)`` s, ``meas_q (B,
-        N, 4)``, ``meas_R (B, N, 3, 3)`` rad², ``update_mask (B, N)`` bool (False: no update). Returns
-        orientations ``(B, N, 4)``, their covariance ``P_θθ (B, N, 3, 3)`` and the bias ``(B, N, 3)``.
+        N, 4)``, ``meas_R (B, N, 3, 3)`` rad², ``update_mask (B, N)`` bool (False: no OrientNet update),
+        ``acc (B, N, 3)`` m/s² specific force in the device frame (required with ``accel_sigma``, else
+        not read). Returns orientations ``(B, N, 4)``, their covariance ``P_θθ (B, N, 3, 3)`` and the
+        bias ``(B, N, 3)``.
         """
         gyr, dt = np.asarray(gyr, dtype=np.float64), np.asarray(dt, dtype=np.float64)
         meas_q, meas_R = np.asarray(meas_q, dtype=np.float64), np.asarray(meas_R, dtype=np.float64)
@@ -165,6 +194,17 @@ class GyroBiasEKF:
         use = np.ones((B, N), dtype=bool) if update_mask is None else np.asarray(update_mask, dtype=bool)
         if use.shape != (B, N):
             raise ValueError(f"GyroBiasEKF: update_mask must be {(B, N)}, got {use.shape}")
+        tilt = None
+        if self.accel_sigma is not None:
+            if acc is None or np.shape(acc) != (B, N, 3):
+                raise ValueError(f"GyroBiasEKF: accel_sigma is set, so acc must be {(B, N, 3)}, got "
+                                 f"{None if acc is None else np.shape(acc)}")
+            acc = np.asarray(acc, dtype=np.float64)
+            sigma = _per_sequence("accel_sigma", self.accel_sigma, B)
+            near_g = np.abs(np.linalg.norm(acc, axis=-1) - self.gravity) <= _per_sequence(
+                "accel_gate", self.accel_gate, B)[:, None]
+            tilt = near_g & np.isfinite(sigma)[:, None] & np.isfinite(acc).all(-1)  # (B, N) steps updated
+            R_acc = np.where(np.isfinite(sigma), sigma, 1.0)[:, None, None] ** 2 * np.eye(3)
         q_out, P_out, b_out = np.empty((B, N, 4)), np.empty((B, N, 3, 3)), np.empty((B, N, 3))
         if N == 0:
             return q_out, P_out, b_out
@@ -207,8 +247,24 @@ class GyroBiasEKF:
                 b = b + d[:, 3:]
                 P = P - K @ P[:, :3, :]
                 P = 0.5 * (P + P.transpose(0, 2, 1))
+            if tilt is not None and tilt[:, k].any():
+                x, b, P = self._tilt_update(x, b, P, acc[:, k], tilt[:, k], R_acc)
             q_out[:, k], P_out[:, k], b_out[:, k] = x, P[:, :3, :3], b
         return q_out, P_out, b_out
+
+    def _tilt_update(self, x: np.ndarray, b: np.ndarray, P: np.ndarray, a: np.ndarray, take: np.ndarray,
+                     R_acc: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The accelerometer update of one step (module doc) where ``take (B,)``; unchanged elsewhere."""
+        h = self.gravity * _rotmat(x)[:, 2, :]  # Rᵀ·[0, 0, g], the device frame
+        zero = np.zeros(len(h))
+        H = np.stack([zero, -h[:, 2], h[:, 1], h[:, 2], zero, -h[:, 0], -h[:, 1], h[:, 0], zero],
+                     axis=-1).reshape(-1, 3, 3)  # [h]×, the orientation block of H
+        HP = H @ P[:, :3, :]  # (B, 3, 6)
+        S = HP[:, :, :3] @ H.transpose(0, 2, 1) + R_acc
+        K = np.linalg.solve(S, HP).transpose(0, 2, 1) * take[:, None, None]  # (B, 6, 3) = P Hᵀ S⁻¹
+        d = (K @ (a - h)[..., None])[..., 0]
+        P = P - K @ HP
+        return _quat_mul(x, _quat_exp(0.5 * d[:, :3])), b + d[:, 3:], 0.5 * (P + P.transpose(0, 2, 1))
 
 
 class DifferentiableGyroBiasEKF(nn.Module):

@@ -91,6 +91,9 @@ def read_ekf_record(path: str, method: str) -> dict[str, Any]:
     settings = {k: float(chosen[k]) for k in _RECORDED if isinstance(chosen.get(k), (int, float))}
     if "gyro_bias" in chosen:
         gyro_bias = chosen["gyro_bias"]
+        if gyro_bias and gyro_bias.get("accel_sigma") is not None:
+            raise ConfigError(f"task.ekf_record={path}: {method} chose an EKF with the accelerometer tilt update, "
+                              f"which the differentiable EKF of joint training does not have")
         settings["ekf"] = "paper" if gyro_bias is None else "bias_gated"
         settings.update({k: gyro_bias[k] for k in ("bias_walk", "bias_sigma", "gate") if gyro_bias and k in gyro_bias})
     return settings

@@ -59,8 +59,8 @@ class OrientNetEkfMethod(OrientNetMethod):
     experimentation with our training data", and this makes that experiment a reproducible step.
     ``gyro_bias`` (beyond the paper): fuse with :class:`~idol_lightning.filters.gyro_bias_ekf.GyroBiasEKF`,
     the same EKF with the gyro bias as three more states; a mapping of its ``bias_walk``,
-    ``bias_sigma`` and ``gate`` (its soft χ² outlier gate; ``{}`` for their defaults), or None for
-    the paper's filter.
+    ``bias_sigma`` and ``gate`` (its soft χ² outlier gate; ``{}`` for their defaults) and, for its
+    accelerometer tilt update, ``accel_sigma`` and ``accel_gate``, or None for the paper's filter.
     ``calibrate_sigma`` (with ``tune``): :meth:`tune_on` also fits one factor ``c²`` on the state
     covariance, the mean of ``e² / tr P`` over the steps of the same trajectories (the maximum
     likelihood scale when ``|δ|² / tr(c² P)`` should average 1, as for a Gaussian error; per-step
@@ -198,20 +198,25 @@ class OrientNetEkfMethod(OrientNetMethod):
             q_scale, r_scale = np.array(cells[start:start + GRID_BATCH]).T
             ekf = GyroBiasEKF(q_scale=q_scale, r_scale=r_scale, init_sigma=self.init_sigma, **gyro_bias)
             batch = len(q_scale)
-            q, P, _ = ekf(*(np.broadcast_to(a[None], (batch, *a.shape)) for a in (traj.gyr, dt, q_net, cov_net)))
+            acc = None if gyro_bias.get("accel_sigma") is None else np.broadcast_to(traj.acc[None], (batch, *traj.acc.shape))
+            q, P, _ = ekf(*(np.broadcast_to(a[None], (batch, *a.shape)) for a in (traj.gyr, dt, q_net, cov_net)), acc=acc)
             yield from zip(q, P)
+
+
+FILTER_KEYS = ("bias_walk", "bias_sigma", "gate", "accel_sigma", "accel_gate")
 
 
 def checked_filter(gyro_bias: Optional[Mapping[str, Any]], where: str) -> Optional[dict[str, Any]]:
     """An EKF variant (None: the paper's filter; else GyroBiasEKF's ``bias_walk``, ``bias_sigma``,
-    ``gate``) as a dict, its keys and values checked now rather than on the first trajectory."""
+    ``gate``, ``accel_sigma``, ``accel_gate``) as a dict, its keys and values checked now rather than
+    on the first trajectory."""
     if gyro_bias is None:
         return None
     if not isinstance(gyro_bias, Mapping):
-        raise ValueError(f"{where}: expected null or a mapping of bias_walk, bias_sigma, gate; got {gyro_bias!r}")
-    unknown = sorted(set(gyro_bias) - {"bias_walk", "bias_sigma", "gate"})
+        raise ValueError(f"{where}: expected null or a mapping of {', '.join(FILTER_KEYS)}; got {gyro_bias!r}")
+    unknown = sorted(set(gyro_bias) - set(FILTER_KEYS))
     if unknown:
-        raise ValueError(f"{where} has unknown keys {unknown} (use bias_walk, bias_sigma, gate)")
+        raise ValueError(f"{where} has unknown keys {unknown} (use {', '.join(FILTER_KEYS)})")
     try:
         GyroBiasEKF(**gyro_bias)  # bad values fail here
     except ValueError as err:
@@ -231,4 +236,6 @@ def describe_filter(gyro_bias: Optional[Mapping[str, Any]]) -> str:
     settings = {**{k: v.default for k, v in inspect.signature(GyroBiasEKF).parameters.items()}, **gyro_bias}
     state = "no bias state" if settings["bias_sigma"] == 0 and settings["bias_walk"] == 0 else "bias state"
     gate = "no gate" if settings["gate"] is None else f"χ² gate {settings['gate']:g}"
-    return f"{state}, {gate}"
+    if settings["accel_sigma"] is None:
+        return f"{state}, {gate}"
+    return f"{state}, {gate}, accelerometer tilt σ {settings['accel_sigma']:g} m/s² within {settings['accel_gate']:g} m/s² of g"
