@@ -130,3 +130,14 @@ def test_make_table2_tiny_end_to_end(tmp_path):
     again = subprocess.run(["make", "table2", "PRESET=tiny"], cwd=project, env=env, capture_output=True, text=True,
                            timeout=1200)
     assert again.returncode == 0 and "train.py" not in again.stdout
+
+
+def test_methods_named_on_the_command_line_select_rows_and_add_opt_in_ones():
+    """``--methods``: the spec's rows named keep the spec's order; a named method the spec does not
+    list (an opt-in row) is added, never dropped; with ``methods: all``, the config's order."""
+    from idol_lightning.evaluation.tables.dispatch import selected_rows
+
+    cfg = {"api": {}, "vqf": {}, "orientnet": {}, "orientnet_ekf_chosen_accel": {"opt_in": True}}
+    assert selected_rows(["api", "vqf", "orientnet"], cfg, ["orientnet_ekf_chosen_accel", "orientnet", "api"]) == [
+        "api", "orientnet", "orientnet_ekf_chosen_accel"]
+    assert selected_rows("all", cfg, ["orientnet_ekf_chosen_accel", "api"]) == ["api", "orientnet_ekf_chosen_accel"]

@@ -75,7 +75,8 @@ def build_parser(prog: str = "idol-eval table", description: str = TABLE_HELP,
     parser.add_argument("--out", type=Path, required=True, metavar="DIR",
                         help="where <name>.md / .csv and the figures go")
     parser.add_argument("--methods", default=None, metavar="NAME,NAME",
-                        help="comma-separated subset of the rows, e.g. api,vqf,orientnet (default: the spec's)")
+                        help="comma-separated rows, e.g. api,vqf,orientnet (default: the spec's); a method of the methods "
+                             "config that the spec does not list (an opt-in row) is added")
     parser.add_argument("--methods-config", type=Path, default=None, metavar="FILE",
                         help="the methods YAML (default: the spec's methods_config, conf/methods/orientation.yaml "
                              "for orientation tables, conf/methods/position.yaml for position tables)")

@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Mapping, Optional, Sequence
+from typing import Any, Mapping, Optional, Sequence, Union
 
 from idol_lightning.config_schema import ConfigError
 from idol_lightning.evaluation.tables.orientation import orientation_table
@@ -43,10 +43,8 @@ def run_table(spec: Mapping[str, Any], out_dir: Path, *, methods_cfg: Optional[M
         raise ConfigError(f"table {name} is a position table: give its runs (--position-runs DIR)")
     if methods_cfg is None:
         methods_cfg = load_methods_config(Path(methods_config) if methods_config else methods_config_path(spec), only)
-    if only and isinstance(spec["methods"], list):
-        spec["methods"] = [m for m in spec["methods"] if m in only]
-    elif only and spec["methods"] == "all":  # the rows named, opt-in ones included
-        spec["methods"] = [m for m in methods_cfg if m in only]
+    if only:
+        spec["methods"] = selected_rows(spec["methods"], methods_cfg, only)
     threads = torch_threads or spec.get("torch_threads")
     if threads:
         import torch
@@ -71,3 +69,14 @@ def run_table(spec: Mapping[str, Any], out_dir: Path, *, methods_cfg: Optional[M
     if wandb and spec.get("wandb"):
         log_to_wandb(out_dir, [t["csv"] for t in shown], config=config, name=name)
     return result
+
+
+def selected_rows(rows: Union[str, Sequence[str]], methods_cfg: Mapping[str, Any], only: Sequence[str]) -> list[str]:
+    """The rows a table runs when ``only`` (``--methods``) names some: of a spec's list ``rows``, those
+    named, in its order, then the named methods it does not list (opt-in rows such as
+    ``orientnet_ekf_chosen_accel`` are run this way), in the order named; of ``rows = "all"``, the
+    methods of ``methods_cfg`` named, opt-in ones included. A name the methods config lacks is refused
+    before this, by :func:`~idol_lightning.runs.load_methods_config`."""
+    if rows == "all":
+        return [m for m in methods_cfg if m in only]
+    return [m for m in rows if m in only] + [m for m in only if m not in rows]
