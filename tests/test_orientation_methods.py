@@ -291,7 +291,8 @@ def test_methods_config_composes_and_instantiates(checkpoint, caplog):
                  for runs in ("magnetometer_off", "tbptt", "finetuned", "augmented")}  # rows with runs of their own
     assert set(cfg) == {"api", "gyro", "madgwick", "mahony", "vqf", "muse", "brossard", "orientnet",
                         "orientnet_ekf", "orientnet_ekf_chosen", "orientnet_ekf_tuned", "orientnet_ekf_bias",
-                        "orientnet_ekf_sigma_model", "orientnet_ensemble", "orientnet_ekf_chosen_ensemble", *ablations}
+                        "orientnet_ekf_sigma_model", "orientnet_ekf_chosen_accel", "orientnet_ensemble",
+                        "orientnet_ekf_chosen_ensemble", *ablations}
     assert all("runs" in cfg[m] for m in ablations)
     assert all(cfg[m].ensemble_runs == ["orientnet_seed1"] for m in ("orientnet_ensemble", "orientnet_ekf_chosen_ensemble"))
     for node in cfg.values():
@@ -314,8 +315,9 @@ def test_methods_config_composes_and_instantiates(checkpoint, caplog):
     cfg.vqf.calibration = "auto"
     assert isinstance(learned["orientnet_ekf"], om.OrientNetEkfMethod) and "brossard" not in learned
     both = om.instantiate_methods(cfg, {"orientnet": checkpoint, "brossard": "b.ckpt"})
-    assert [m.name for m in both][-7:] == ["brossard", "orientnet", "orientnet_ekf", "orientnet_ekf_chosen",
-                                           "orientnet_ekf_tuned", "orientnet_ekf_bias", "orientnet_ekf_sigma_model"]
+    assert [m.name for m in both][-8:] == ["brossard", "orientnet", "orientnet_ekf", "orientnet_ekf_chosen",
+                                           "orientnet_ekf_tuned", "orientnet_ekf_bias", "orientnet_ekf_sigma_model",
+                                           "orientnet_ekf_chosen_accel"]
     assert "methods.orientnet_ensemble skipped: no orientnet@orientnet_seed1 checkpoint" in caplog.text
     assert learned["orientnet_ekf_bias"].gyro_bias == {"bias_walk": 1e-10, "bias_sigma": 0.02, "gate": 16.27}
     assert learned["orientnet_ekf_tuned"].needs_tuning and not learned["orientnet_ekf"].needs_tuning
