@@ -166,12 +166,16 @@ def test_the_ekf_record_and_its_errors(tmp_path):
         "orientnet_ekf_bias": {"q_scale": 1e-7, "r_scale": 100.0, "cov_scale": 3.0, "rmse": 0.1},
         "orientnet_ekf_chosen": {"variant": "gate99", "q_scale": 5e-3, "r_scale": 1.0, "cov_scale": 2.0,
                                  "gyro_bias": {"bias_walk": 0.0, "bias_sigma": 0.0, "gate": 11.34}},
-        "paper_chosen": {"variant": "paper", "q_scale": 5e-3, "r_scale": 3.0, "gyro_bias": None}}))
+        "paper_chosen": {"variant": "paper", "q_scale": 5e-3, "r_scale": 3.0, "gyro_bias": None},
+        "accel_chosen": {"variant": "gate99_accel2", "q_scale": 1e-6, "r_scale": 1.0,
+                         "gyro_bias": {"bias_walk": 0.0, "bias_sigma": 0.0, "gate": 11.34, "accel_sigma": 2.0}}}))
     assert read_ekf_record(str(path), "orientnet_ekf_bias") == {"q_scale": 1e-7, "r_scale": 100.0, "cov_scale": 3.0}
     assert read_ekf_record(str(path), "orientnet_ekf_chosen") == {
         "q_scale": 5e-3, "r_scale": 1.0, "cov_scale": 2.0, "ekf": "bias_gated", "bias_walk": 0.0,
         "bias_sigma": 0.0, "gate": 11.34}
     assert read_ekf_record(str(path), "paper_chosen")["ekf"] == "paper"
+    with pytest.raises(ValueError, match="accel_chosen chose an EKF with the accelerometer tilt update"):
+        read_ekf_record(str(path), "accel_chosen")  # the differentiable EKF has no such update
     with pytest.raises(ValueError, match="no record of method 'missing'"):
         read_ekf_record(str(path), "missing")
     with pytest.raises(ValueError, match="cannot read it as JSON"):

@@ -46,7 +46,8 @@ about the vertical, so the update corrects the tilt and leaves the heading to Or
 own fusion and every classical filter take their tilt from the accelerometer in this way, where
 OrientNet's tilt comes from a network (7–10° on a real phone against the rotation vector's 1.8°,
 docs/real_phones.md). ``accel_sigma`` is a per-axis σ, m/s², that covers the body's own acceleration
-at the accepted steps (treated as white noise: at 100 Hz a σ of a few m/s² still pulls firmly). The update is in :class:`GyroBiasEKF` only (evaluation); :class:`DifferentiableGyroBiasEKF` has none.
+at the accepted steps (treated as white noise: at 100 Hz a σ of a few m/s² still pulls firmly).
+The update is in :class:`GyroBiasEKF` only (evaluation); :class:`DifferentiableGyroBiasEKF` has none.
 
 At ``k = 0`` the prior ``(q_0 measured, b = 0)``, ``P0 = diag(init_sigma²·I₃, bias_sigma²·I₃)`` is
 updated with measurement 0. With ``bias_sigma = bias_walk = 0`` the bias stays exactly 0: the
@@ -71,6 +72,7 @@ from torch import nn
 
 from idol_lightning.data.idol_layout import STANDARD_GRAVITY
 from idol_lightning.filters.orientation_ekf import _fast_path_applies, _quat_exp, _rotmat
+from idol_lightning.filters.tlio_ekf import _skew_batch
 from idol_lightning.geometry import boxminus, boxplus, from_rotvec, normalize, quat_mul, to_rotmat
 
 
@@ -201,8 +203,8 @@ class GyroBiasEKF:
                                  f"{None if acc is None else np.shape(acc)}")
             acc = np.asarray(acc, dtype=np.float64)
             sigma = _per_sequence("accel_sigma", self.accel_sigma, B)
-            near_g = np.abs(np.linalg.norm(acc, axis=-1) - self.gravity) <= _per_sequence(
-                "accel_gate", self.accel_gate, B)[:, None]
+            gate_a = _per_sequence("accel_gate", self.accel_gate, B)[:, None]
+            near_g = np.abs(np.linalg.norm(acc, axis=-1) - self.gravity) <= gate_a
             tilt = near_g & np.isfinite(sigma)[:, None] & np.isfinite(acc).all(-1)  # (B, N) steps updated
             R_acc = np.where(np.isfinite(sigma), sigma, 1.0)[:, None, None] ** 2 * np.eye(3)
         q_out, P_out, b_out = np.empty((B, N, 4)), np.empty((B, N, 3, 3)), np.empty((B, N, 3))
@@ -256,9 +258,7 @@ class GyroBiasEKF:
                      R_acc: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The accelerometer update of one step (module doc) where ``take (B,)``; unchanged elsewhere."""
         h = self.gravity * _rotmat(x)[:, 2, :]  # Rᵀ·[0, 0, g], the device frame
-        zero = np.zeros(len(h))
-        H = np.stack([zero, -h[:, 2], h[:, 1], h[:, 2], zero, -h[:, 0], -h[:, 1], h[:, 0], zero],
-                     axis=-1).reshape(-1, 3, 3)  # [h]×, the orientation block of H
+        H = _skew_batch(h)  # [h]×, the orientation block of H
         HP = H @ P[:, :3, :]  # (B, 3, 6)
         S = HP[:, :, :3] @ H.transpose(0, 2, 1) + R_acc
         K = np.linalg.solve(S, HP).transpose(0, 2, 1) * take[:, None, None]  # (B, 6, 3) = P Hᵀ S⁻¹

@@ -198,8 +198,8 @@ class OrientNetEkfMethod(OrientNetMethod):
             q_scale, r_scale = np.array(cells[start:start + GRID_BATCH]).T
             ekf = GyroBiasEKF(q_scale=q_scale, r_scale=r_scale, init_sigma=self.init_sigma, **gyro_bias)
             batch = len(q_scale)
-            acc = None if gyro_bias.get("accel_sigma") is None else np.broadcast_to(traj.acc[None], (batch, *traj.acc.shape))
-            q, P, _ = ekf(*(np.broadcast_to(a[None], (batch, *a.shape)) for a in (traj.gyr, dt, q_net, cov_net)), acc=acc)
+            copies = [np.broadcast_to(a[None], (batch, *a.shape)) for a in (traj.gyr, dt, q_net, cov_net, traj.acc)]
+            q, P, _ = ekf(*copies[:4], acc=None if gyro_bias.get("accel_sigma") is None else copies[4])
             yield from zip(q, P)
 
 
@@ -238,4 +238,5 @@ def describe_filter(gyro_bias: Optional[Mapping[str, Any]]) -> str:
     gate = "no gate" if settings["gate"] is None else f"χ² gate {settings['gate']:g}"
     if settings["accel_sigma"] is None:
         return f"{state}, {gate}"
-    return f"{state}, {gate}, accelerometer tilt σ {settings['accel_sigma']:g} m/s² within {settings['accel_gate']:g} m/s² of g"
+    return (f"{state}, {gate}, accelerometer tilt σ {settings['accel_sigma']:g} m/s² "
+            f"within {settings['accel_gate']:g} m/s² of g")
